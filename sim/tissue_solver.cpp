@@ -2,7 +2,6 @@
 
 #include <Eigen/CholmodSupport>
 #include <Eigen/Sparse>
-#include <immintrin.h>
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -14,11 +13,15 @@
 #include <mutex>
 #include <sstream>
 #include <thread>
-#include <cstdlib>
 #include <type_traits>
 #include <vector>
 
 #include "sim/tet_fem.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#define ACUS_X86_KERNELS 1
+#endif
 
 // OpenBLAS's own threads do not speed CHOLMOD up at these sizes and fight the step for the two
 // cores (DESIGN.md); pin BLAS to one thread when the library is OpenBLAS.
@@ -38,6 +41,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 using SpMat = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+
 // Forward and backward supernodal triangular solves over a copy of CHOLMOD's supernodal LLᵀ
 // factor whose values are stored as T (float halves the memory traffic of these
 // bandwidth-bound solves), the arithmetic in double. Solves A x = b with P A Pᵀ = L Lᵀ.
@@ -50,7 +54,13 @@ class SupernodalSolve {
   bool valid() const { return n > 0; }
 
   // true when the CPU has AVX2 and FMA (the kernels that make these solves faster than CHOLMOD's)
-  static bool fast() { return pick().axpy == &axpy_avx2; }
+  static bool fast() {
+#if ACUS_X86_KERNELS
+    return pick().axpy == &axpy_avx2;
+#else
+    return false;
+#endif
+  }
 
   // copies the structure and (converted) values of a supernodal LLᵀ factor
   void copy_from(const cholmod_factor* f) {
@@ -89,7 +99,7 @@ class SupernodalSolve {
       std::copy(yy + k1, yy + k1 + nscol, w);
       std::fill(w + nscol, w + ld, 0.0);
       for (int j = 0; j < nscol; ++j) {
-        const T* c = lk + j * ld;
+        const T* c = lk + static_cast<size_t>(j) * ld;
         const double wj = w[j] / static_cast<double>(c[j]);
         w[j] = wj;
         kernels.axpy(c + j + 1, -wj, w + j + 1, ld - j - 1);
@@ -105,7 +115,7 @@ class SupernodalSolve {
       std::copy(yy + k1, yy + k1 + nscol, w);
       for (int i = nscol; i < ld; ++i) w[i] = yy[rows[i]];
       for (int j = nscol - 1; j >= 0; --j) {
-        const T* c = lk + j * ld;
+        const T* c = lk + static_cast<size_t>(j) * ld;
         w[j] = (w[j] - kernels.dot(c + j + 1, w + j + 1, ld - j - 1)) / static_cast<double>(c[j]);
       }
       std::copy(w, w + nscol, yy + k1);
@@ -121,6 +131,17 @@ class SupernodalSolve {
     double (*dot)(const T*, const double*, int);
   };
 
+  static void axpy_scalar(const T* c, double a, double* t, int nb) {
+    for (int i = 0; i < nb; ++i) t[i] += static_cast<double>(c[i]) * a;
+  }
+
+  static double dot_scalar(const T* c, const double* t, int nb) {
+    double r = 0.0;
+    for (int i = 0; i < nb; ++i) r += static_cast<double>(c[i]) * t[i];
+    return r;
+  }
+
+#if ACUS_X86_KERNELS
   static void axpy_sse2(const T* c, double a, double* t, int nb) {
     int i = 0;
     const __m128d av = _mm_set1_pd(a);
@@ -223,12 +244,18 @@ class SupernodalSolve {
     return r;
   }
 
+#endif
+
   static Kernels pick() {
+#if ACUS_X86_KERNELS
     __builtin_cpu_init();
     if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
       return {&axpy_avx2, &dot_avx2};
     }
     return {&axpy_sse2, &dot_sse2};
+#else
+    return {&axpy_scalar, &dot_scalar};
+#endif
   }
 
   Kernels kernels = pick();
@@ -339,6 +366,14 @@ struct Coefficients {
 // rotated gradients R ∇N_k of nodes 1..3 of one element (node 0's is minus their sum)
 using Rotated = std::array<double, 9>;
 
+// what the element-by-element product reads per element, packed (112 bytes)
+struct ElementOp {
+  std::array<int, 4> node;   // node indices
+  Rotated w;                 // rotated gradients, from the element pass
+  double vl, vm;             // V λ and V μ [N m]
+  double beta;               // Rayleigh stiffness coefficient [s]
+};
+
 // lower-triangle entries of the co-rotated element matrix (see corotated_stiffness): block
 // (i, j), i != j, 9 entries row-major, and block (i, i), its 6 entries with a >= b
 inline void off_block(double* out, const double* wi, const double* wj, double la, double mu) {
@@ -383,21 +418,20 @@ struct TissueSolver::Impl {
   std::vector<TetRest> rest;             // per element
   std::vector<ElementData> el;           // per element, packed for the passes
   std::vector<Mat6> d;                   // elasticity per element's layer
-  std::vector<Eigen::Matrix3d> rot;      // current rotation per element
-  std::vector<Eigen::Quaterniond> rot_q; // the same as quaternions (warm start of extraction)
+  std::vector<Eigen::Quaterniond> rot_q; // current rotation per element (warm start of extraction)
   Eigen::VectorXd mass;                  // lumped mass per node
   Eigen::VectorXd alpha_node;            // mass-weighted Rayleigh alpha per node
   SpMat a;                               // system matrix (lower triangle), fixed pattern
   std::vector<std::array<int, kElementEntries>> slot;  // value index per element entry, -1 = none
   std::vector<int> diag_slot;            // value index of each free DOF's diagonal
 
-  // Element pass cache: rotations (rot, rot_q, wg), internal forces, von Mises and the first
+  // Element pass cache: rotations (rot_q, op[].w), internal forces, von Mises and the first
   // bad element at the positions `pass_x`. Valid while the positions asked for are bitwise
   // equal to pass_x, so whoever changes a State (the step, a rollback, a reset, a caller)
   // needs no notification; reset_rotations discards it.
   bool pass_valid = false;
   Eigen::Matrix3Xd pass_x;
-  std::vector<Rotated> wg;               // rotated shape-function gradients per element
+  std::vector<ElementOp> op;             // rotated gradients and the product's element data
   Eigen::VectorXd pass_f;                // f_int, 3 per node (fixed nodes included) [N]
   std::vector<std::array<double, 12>> pass_fe;  // nodal forces of each element [N]
   std::vector<unsigned char> bad_flag;   // per element: non-finite or det F <= 0
@@ -446,7 +480,7 @@ struct TissueSolver::Impl {
   int guess_skip = 0, guess_backoff = 1;  // steps without trying the guess after it failed
 
   // rotation correction of the stale factor (see compute_warp)
-  bool warp = false;
+  bool warp = false, warp_done = false;
   std::vector<Eigen::Vector4d> node_q;
   std::vector<Eigen::Matrix3d> node_r;
 
@@ -483,9 +517,8 @@ struct TissueSolver::Impl {
     rest.resize(n_el);
     el.resize(n_el);
     d.resize(n_el);
-    rot.assign(n_el, Eigen::Matrix3d::Identity());
     rot_q.assign(n_el, Eigen::Quaterniond::Identity());
-    wg.resize(n_el);
+    op.resize(n_el);
     mass = Eigen::VectorXd::Zero(n_nodes);
     Eigen::VectorXd alpha_mass = Eigen::VectorXd::Zero(n_nodes);
     for (int e = 0; e < n_el; ++e) {
@@ -508,6 +541,11 @@ struct TissueSolver::Impl {
       ed.lambda = lame.lambda;
       ed.mu = lame.mu;
       ed.beta = mat.rayleigh_stiffness;
+      op[e].node = ed.node;
+      op[e].vl = ed.volume * ed.lambda;
+      op[e].vm = ed.volume * ed.mu;
+      op[e].beta = ed.beta;
+      op[e].w.fill(0.0);
       const double m4 = 0.25 * mat.density * rest[e].volume;  // lumped: a quarter per node
       for (int k = 0; k < 4; ++k) {
         mass[t[k]] += m4;
@@ -632,7 +670,7 @@ struct TissueSolver::Impl {
                          fm(0, 2) * (fm(1, 0) * fm(2, 1) - fm(1, 1) * fm(2, 0));
       bad_flag[e] = det > 0.0 ? 0 : 1;
     }
-    Eigen::Matrix3d& r = rot[e];
+    Eigen::Matrix3d r = rot_q[e].toRotationMatrix();
     extract_rotation(fm, rot_q[e], r);
     // co-rotated small strain and stress (local axes): sym(Rᵀ F) - I
     const double r00 = r(0, 0), r01 = r(0, 1), r02 = r(0, 2);
@@ -663,7 +701,7 @@ struct TissueSolver::Impl {
     const double s20 = v * (r20 * sxx + r21 * sxy + r22 * szx);
     const double s21 = v * (r20 * sxy + r21 * syy + r22 * syz);
     const double s22 = v * (r20 * szx + r21 * syz + r22 * szz);
-    double* w = wg[e].data();
+    double* w = op[e].w.data();
     double f00 = 0.0, f01 = 0.0, f02 = 0.0;
     for (int k = 0; k < 3; ++k) {
       const double g0 = g[3 * k], g1 = g[3 * k + 1], g2 = g[3 * k + 2];
@@ -767,14 +805,15 @@ struct TissueSolver::Impl {
   // co-rotated element blocks come in closed form (isotropic material, see
   // corotated_stiffness): V [λ g_i g_jᵀ + μ g_j g_iᵀ + μ (g_i · g_j) I] with g_k = R ∇N_k.
   // Reads only data fixed after build(), so the worker may call it on its own matrix.
-  void assemble_into(double* v, const Rotated* w, const Coefficients& c) const {
+  template <typename W>
+  void assemble_into(double* v, W w, const Coefficients& c) const {
     std::fill(v, v + a.nonZeros(), 0.0);
     const int n_el = static_cast<int>(el.size());
     for (int e = 0; e < n_el; ++e) {
       const ElementData& ed = el[e];
       const double sc = (c.ck + c.cb * ed.beta) * ed.volume;
       const double la = sc * ed.lambda, mu = sc * ed.mu, lm = la + mu;
-      const double* w1 = w[e].data();
+      const double* w1 = w(e);
       const double* w2 = w1 + 3;
       const double* w3 = w1 + 6;
       const double w0[3] = {-(w1[0] + w2[0] + w3[0]), -(w1[1] + w2[1] + w3[1]),
@@ -810,7 +849,7 @@ struct TissueSolver::Impl {
 
   void ensure_assembled() {
     if (a_current) return;
-    assemble_into(a.valuePtr(), wg.data(), coef);
+    assemble_into(a.valuePtr(), [this](int e) { return op[e].w.data(); }, coef);
     a_current = true;
   }
 
@@ -825,10 +864,10 @@ struct TissueSolver::Impl {
     qf.setZero();
     const int n_el = static_cast<int>(el.size());
     for (int e = 0; e < n_el; ++e) {
-      const ElementData& ed = el[e];
-      const double sc = (coef.ck + coef.cb * ed.beta) * ed.volume;
-      const double la = sc * ed.lambda, mu = sc * ed.mu;
-      const double* w = wg[e].data();
+      const ElementOp& ed = op[e];
+      const double sc = coef.ck + coef.cb * ed.beta;
+      const double la = sc * ed.vl, mu = sc * ed.vm;
+      const double* w = ed.w.data();
       const double* p0 = pp + 3 * ed.node[0];
       const double* p1 = pp + 3 * ed.node[1];
       const double* p2 = pp + 3 * ed.node[2];
@@ -923,7 +962,8 @@ struct TissueSolver::Impl {
           busy = true;
           if (!f && spare) f = std::move(spare);
         }
-        assemble_into(local.valuePtr(), w.data(), c);  // the long part, without the lock
+        // the long part, without the lock
+        assemble_into(local.valuePtr(), [&w](int e) { return w[e].data(); }, c);
         if (!f) {
           f = std::make_unique<Factor>();
           if (perm.empty()) {
@@ -977,7 +1017,7 @@ struct TissueSolver::Impl {
     a_current = false;
     ++generation;
     TissueSolveReport ignored;
-    factorise_now(ignored, h);
+    if (factorise_now(ignored, h)) factor->make_single();  // for the PCG iterations
   }
 
   static Coefficients dynamic_coefficients(double h) {
@@ -995,7 +1035,8 @@ struct TissueSolver::Impl {
     std::lock_guard<std::mutex> lock(mutex);
     if (busy || request) return;
     take_ready_locked(key);  // a factor finished since this step began: its object is reused
-    pending_w.assign(wg.begin(), wg.end());
+    pending_w.resize(op.size());
+    for (size_t e = 0; e < op.size(); ++e) pending_w[e] = op[e].w;
     pending_q.assign(rot_q.begin(), rot_q.end());
     pending_coef = coef;
     pending_key = key;
@@ -1047,6 +1088,10 @@ struct TissueSolver::Impl {
   }
 
   void precondition(const Eigen::VectorXd& in, Eigen::VectorXd& out, bool single = true) {
+    if (!warp_done) {
+      warp = compute_warp();
+      warp_done = true;
+    }
     if (!warp) {
       factor_solve(in, out, single);
       return;
@@ -1104,7 +1149,8 @@ struct TissueSolver::Impl {
       *rel_residual = *first_residual = 0.0;
       return 0;
     }
-    warp = compute_warp();
+    warp_done = false;  // computed at the first use of the preconditioner (not needed when the
+                        // guess meets the tolerance)
     double res = 0.0;
     bool guessed = false;
     if (guess_skip > 0) {
@@ -1115,9 +1161,14 @@ struct TissueSolver::Impl {
       res = r.norm() / bnorm;
       guessed = res <= kGuessAcceptable;
       // at rest the solutions are noise and the guess is useless: try it again later, less
-      // and less often while it keeps failing
-      guess_backoff = guessed ? 1 : std::min(2 * guess_backoff, 32);
-      guess_skip = guessed ? 0 : guess_backoff;
+      // and less often while it keeps failing (not while the history is still filling: the
+      // first, constant and linear, guesses are poor when a motion starts)
+      if (guessed) {
+        guess_backoff = 1;
+      } else if (history >= 3) {
+        guess_backoff = std::min(2 * guess_backoff, 32);
+        guess_skip = guess_backoff;
+      }
     }
     if (!guessed) {
       precondition(b, x, false);  // the stale factor's answer
@@ -1422,7 +1473,6 @@ void TissueSolver::reset_rotations(const State& s) {
                                                    s.x.col(t[2]), s.x.col(t[3]));
     m.rot_q[e] = f.allFinite() ? Eigen::Quaterniond(polar_rotation(f))
                                : Eigen::Quaterniond::Identity();
-    m.rot[e] = m.rot_q[e].toRotationMatrix();  // the matrix of q exactly (extraction's input)
   }
   m.pass_valid = false;
   m.history = 0;  // a rolled-back state: the last solutions no longer lead up to it

@@ -242,5 +242,45 @@ TEST(TissueSolverFastPath, AsyncPolicyAtRestNeitherIteratesNorFactorisesOnTheSte
   EXPECT_EQ(cg, 0);
 }
 
+// The asynchronous policy's answers (extrapolated guesses, the rotation-corrected and
+// single-precision stale factor, matrix-free products) follow the direct solves of every step
+// while an indenter moves the tissue
+TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
+  auto run = [](RefactorPolicy pol, int* cg) {
+    ModelParams p;
+    p.phantom.size = {0.032, 0.032, 0.024};
+    p.phantom.layer_thickness = {0.024};
+    p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
+    p.phantom.refine_radius = 0.0;
+    p.layers[0].rayleigh_mass = 1.0;
+    p.layers[0].rayleigh_stiffness = 0.01;
+    PrescribedDisplacement indenter;
+    indenter.box = Eigen::AlignedBox3d(Eigen::Vector3d(-0.0061, -0.0061, -0.0001),
+                                       Eigen::Vector3d(0.0061, 0.0061, 0.0001));
+    indenter.displacement = Eigen::Vector3d(0.0, 0.0, -0.004);
+    indenter.ramp_time = 1.0;
+    p.prescribed = {indenter};
+    p.solver.tissue.refactor = pol;
+    ModelBuild b = build_model(p);
+    EXPECT_TRUE(b.model) << (b.errors.empty() ? "" : b.errors[0]);
+    Simulation sim(std::move(*b.model), Pose::Identity());
+    *cg = 0;
+    for (int k = 0; k < 60; ++k) {
+      sim.step(StepInputs{Pose::Identity()});
+      EXPECT_FALSE(sim.paused()) << sim.last_report().problem;
+      *cg += sim.last_report().cg_iterations;
+    }
+    return Eigen::Matrix3Xd(sim.state().x - sim.model().mesh.nodes);
+  };
+  int cg_direct = 0, cg_async = 0;
+  const Eigen::Matrix3Xd direct = run(RefactorPolicy::EveryStep, &cg_direct);
+  const Eigen::Matrix3Xd async = run(RefactorPolicy::Async, &cg_async);
+  const double scale = direct.cwiseAbs().maxCoeff();
+  ASSERT_GT(scale, 1e-4);
+  EXPECT_LT((async - direct).cwiseAbs().maxCoeff(), 1e-6 * scale);
+  EXPECT_EQ(cg_direct, 0);
+  EXPECT_GT(cg_async, 0);  // it did iterate: the factor was stale
+}
+
 }  // namespace
 }  // namespace acus::sim

@@ -2,12 +2,13 @@
 // and for choosing the refactorisation policy.
 //
 //   acus_tissue_profile SCENARIO [--steps N] [--warmup N] [--policy every-step|every-n|async]
-//                                [--at-rest] [--tol T] [--interval N] [--callgrind]
+//                                [--at-rest] [--tol T] [--interval N] [--trace] [--callgrind]
 //
 // Steps the scenario's sim::Simulation as `acus bench` does (the scenario's indenter moves the
 // tissue; --at-rest drops it) and prints min / median / mean / p99 / max of the stages and of
 // the whole step, the PCG iterations per step and how often the step's thread factorised.
-// --tol and --interval override the PCG tolerance and the every-n interval.
+// --tol and --interval override the PCG tolerance and the every-n interval; --trace prints
+// every step.
 // --callgrind collects instructions only during the timed steps (run under valgrind
 // --tool=callgrind --collect-atstart=no); TissueSolver::dynamic_step, find_bad_element and
 // compute_stress then carry the per-stage inclusive counts.
@@ -62,7 +63,7 @@ int main(int argc, char** argv) {
   }
   std::string path = argv[1];
   int steps = 200, warmup = 0;
-  bool at_rest = false, callgrind = false;
+  bool at_rest = false, callgrind = false, trace = false;
   double tol = -1.0;
   int interval = -1;
   acus::sim::RefactorPolicy policy = acus::sim::TissueSolverSettings{}.refactor;
@@ -88,6 +89,8 @@ int main(int argc, char** argv) {
       tol = std::atof(argv[++i]);
     } else if (a == "--interval" && i + 1 < argc) {
       interval = std::atoi(argv[++i]);
+    } else if (a == "--trace") {
+      trace = true;
     } else if (a == "--at-rest") {
       at_rest = true;
     } else if (a == "--callgrind") {
@@ -128,6 +131,10 @@ int main(int argc, char** argv) {
     t_oth.push_back(total - as - fa - so - st);
     t_tot.push_back(total);
     const int c = rig->sim->last_report().cg_iterations;
+    if (trace) {
+      std::printf("step %d: %.3f ms (solve %.3f), %d PCG iterations%s\n", i, 1e3 * total,
+                  1e3 * so, c, rig->sim->last_report().factorised ? ", factorised" : "");
+    }
     cg.push_back(c);
     factorised += rig->sim->last_report().factorised ? 1 : 0;
     max_cg = std::max(max_cg, c);
