@@ -30,6 +30,15 @@ struct StageTime {
   double seconds = 0.0;    // wall time [s]
 };
 
+/// Something that happened to the needle, with its time (issue 4 item 4).
+struct SimEvent {
+  double t_s = 0.0;        // simulated time [s]
+  std::string kind;        // "contact", "puncture", "layer_exit", "contact_lost"
+  int layer = -1;          // layer index (-1: none)
+  std::string layer_name;  // layer name ("" when none)
+  double depth_m = 0.0;    // tip depth below the rest entry surface [m]
+};
+
 /// A copy of the world after one step.
 struct Snapshot {
   double time = 0.0;                       // simulated time [s]
@@ -43,6 +52,20 @@ struct Snapshot {
   Eigen::Vector3d needle_tip = Eigen::Vector3d::Zero();  // tip position [m]
   Eigen::Vector3d box_min = Eigen::Vector3d::Zero();     // rest bounding box [m]
   Eigen::Vector3d box_max = Eigen::Vector3d::Zero();     // [m]
+  // needle-tissue interaction (issue 4); zero / empty while the needle is outside the tissue
+  Eigen::Vector3d base_force = Eigen::Vector3d::Zero();   // what a force sensor at the needle
+                                                          // base reads (force on the needle
+                                                          // from tissue and obstacles) [N]
+  Eigen::Vector3d base_torque = Eigen::Vector3d::Zero();  // the same, torque about the base [N m]
+  double insertion_depth = 0.0;            // needle length inside the tissue [m]
+  int tip_layer = -1;                      // layer the tip is in (-1: outside the tissue)
+  bool tip_contact = false;                // tip pressing on a surface before puncture
+  std::vector<Eigen::Vector3f> sliding_points;  // tissue-side positions of the sliding points [m]
+  std::vector<SimEvent> events;            // every event since the start (or reset)
+  int constraint_rows = 0;                 // rows of the last constraint problem
+  int constraint_iterations = 0;           // PGS sweeps of the last step
+  double constraint_residual = 0.0;        // PGS residual of the last step [m]
+  bool constraint_converged = true;        // false: the last constraint solve hit its cap
   std::vector<StageTime> stages;           // per-stage timings of the last step
   bool paused = false;                     // a step failed at every retry; see `problem`
   std::string problem;                     // the last numerical problem, empty if none
