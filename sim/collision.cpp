@@ -172,13 +172,28 @@ Eigen::Vector4d tet_barycentric(const Eigen::Matrix3Xd& x, const std::array<int,
   return {1.0 - l1 - l2 - l3, l1, l2, l3};
 }
 
+double winding_number(const Eigen::Matrix3Xd& vertices,
+                      const std::vector<std::array<int, 3>>& triangles, const Eigen::Vector3d& p) {
+  // each triangle's solid angle from tan(omega / 2) = a.(b x c) / (|a||b||c| + (a.b)|c| +
+  // (a.c)|b| + (b.c)|a|) (Van Oosterom and Strackee), with a, b, c its corners relative to p
+  double sum = 0.0;
+  for (const auto& f : triangles) {
+    const Vec3 a = vertices.col(f[0]) - p, b = vertices.col(f[1]) - p, c = vertices.col(f[2]) - p;
+    const double la = a.norm(), lb = b.norm(), lc = c.norm();
+    const double num = a.dot(b.cross(c));
+    const double den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
+    sum += 2.0 * std::atan2(num, den);
+  }
+  return sum / (4.0 * std::numbers::pi);
+}
+
 // ---------------------------------------------------------------------------------------------
 // [SECTION] SurfaceCollider
 
 struct SurfaceCollider::Impl {
   std::vector<std::array<int, 3>> tris;
-  Eigen::Matrix3Xd x;         // node positions [m]; Bullet reads them in place
-  std::vector<int> nodes;     // the nodes the triangles use, each once (for the bounds)
+  Eigen::Matrix3Xd x;      // node positions [m]; Bullet reads them in place
+  std::vector<int> nodes;  // the nodes the triangles use, each once (for the bounds)
   std::unique_ptr<BulletTriangleTree> tree;
 
   Vec3 normal(int t) const {
@@ -210,7 +225,9 @@ SurfaceCollider::SurfaceCollider(std::vector<std::array<int, 3>> triangles,
     }
   std::sort(impl_->nodes.begin(), impl_->nodes.end());
   impl_->nodes.erase(std::unique(impl_->nodes.begin(), impl_->nodes.end()), impl_->nodes.end());
-  impl_->tree = std::make_unique<BulletTriangleTree>(impl_->x, impl_->tris);
+  // asserted above; Bullet cannot build a tree of nothing, so queries then find nothing
+  if (!impl_->tris.empty())
+    impl_->tree = std::make_unique<BulletTriangleTree>(impl_->x, impl_->tris);
 }
 
 namespace {
@@ -233,6 +250,7 @@ SurfaceCollider& SurfaceCollider::operator=(SurfaceCollider&&) noexcept = defaul
 void SurfaceCollider::update(const Eigen::Matrix3Xd& x) {
   assert(x.cols() == impl_->x.cols());
   impl_->x = x;  // same size: copies into the buffer Bullet points at
+  if (!impl_->tree) return;
   const auto [lo, hi] = impl_->bounds();
   impl_->tree->refit(lo, hi);
 }
@@ -241,7 +259,7 @@ std::optional<SurfaceHit> SurfaceCollider::first_hit(const Eigen::Vector3d& a,
                                                      const Eigen::Vector3d& b) const {
   const Impl& m = *impl_;
   const Vec3 d = b - a;
-  if (d.squaredNorm() == 0.0) return std::nullopt;
+  if (d.squaredNorm() == 0.0 || !m.tree) return std::nullopt;
   std::optional<SurfaceHit> best;
   m.tree->segment(a, b, [&](int t) {
     const auto& v = m.tris[t];
@@ -262,7 +280,7 @@ std::optional<SurfaceHit> SurfaceCollider::first_hit(const Eigen::Vector3d& a,
 std::optional<SurfaceHit> SurfaceCollider::closest(const Eigen::Vector3d& p,
                                                    double max_distance) const {
   const Impl& m = *impl_;
-  if (!(max_distance >= 0.0)) return std::nullopt;
+  if (!(max_distance >= 0.0) || !m.tree) return std::nullopt;
   std::optional<SurfaceHit> best;
   double best_d2 = max_distance * max_distance;
   const Vec3 r = Vec3::Constant(max_distance);
@@ -300,17 +318,17 @@ constexpr int kLeafSize = 4;  // elements per leaf
 
 struct BoxNode {
   Vec3 lo, hi;
-  int first = 0;   // leaf: first slot in `order`; inner: index of the right child
-  int count = 0;   // leaf: number of elements (> 0); inner: 0 (left child is the next node)
+  int first = 0;  // leaf: first slot in `order`; inner: index of the right child
+  int count = 0;  // leaf: number of elements (> 0); inner: 0 (left child is the next node)
 };
 }  // namespace
 
 struct ElementLocator::Impl {
   std::vector<std::array<int, 4>> tets;
-  Eigen::Matrix3Xd x;              // node positions [m]
-  std::vector<int> order;          // element indices, grouped by leaf
-  std::vector<BoxNode> nodes;      // pre-order: a parent comes before its children
-  double max_extent = 0.0;         // largest side of an element box [m], for the tolerance
+  Eigen::Matrix3Xd x;          // node positions [m]
+  std::vector<int> order;      // element indices, grouped by leaf
+  std::vector<BoxNode> nodes;  // pre-order: a parent comes before its children
+  double max_extent = 0.0;     // largest side of an element box [m], for the tolerance
 
   // builds the subtree over order[begin, end): split at the median centroid of the longest
   // axis of the centroids' box
@@ -368,6 +386,7 @@ struct ElementLocator::Impl {
   // the elements of the opened leaves and returns true to stop the walk
   template <typename Descend, typename Leaf>
   void walk(Descend descend, Leaf leaf) const {
+    if (nodes.empty()) return;  // no elements
     std::array<int, 64> stack;  // depth <= log2(n / kLeafSize) + 1, far below 64
     int top = 0;
     stack[top++] = 0;
@@ -379,7 +398,7 @@ struct ElementLocator::Impl {
           if (leaf(order[k])) return;
       } else {
         assert(top + 2 <= static_cast<int>(stack.size()));
-        stack[top++] = n.first;  // right
+        stack[top++] = n.first;                                  // right
         stack[top++] = static_cast<int>(&n - nodes.data()) + 1;  // left, opened first
       }
     }
@@ -404,6 +423,7 @@ ElementLocator::ElementLocator(const std::vector<std::array<int, 4>>& tets,
   }
   m.order.resize(tets.size());
   std::iota(m.order.begin(), m.order.end(), 0);
+  if (tets.empty()) return;  // asserted above; queries then find nothing
   m.nodes.reserve(2 * tets.size() / kLeafSize + 2);
   m.build(0, static_cast<int>(tets.size()), centroids);
   m.refit();
@@ -419,8 +439,7 @@ void ElementLocator::update(const Eigen::Matrix3Xd& x) {
   impl_->refit();
 }
 
-std::optional<ElementHit> ElementLocator::locate(const Eigen::Vector3d& p,
-                                                 double tolerance) const {
+std::optional<ElementHit> ElementLocator::locate(const Eigen::Vector3d& p, double tolerance) const {
   const Impl& m = *impl_;
   // a weight of -tolerance puts p at most tolerance x (element height) outside the element
   const double margin = 2.0 * std::max(tolerance, 0.0) * m.max_extent;
@@ -433,8 +452,9 @@ std::optional<ElementHit> ElementLocator::locate(const Eigen::Vector3d& p,
       },
       [&](int e) {
         const Eigen::Vector4d w = tet_barycentric(m.x, m.tets[e], p);
+        if (!w.allFinite()) return false;  // a collapsed element holds no point
         const double lowest = w.minCoeff();
-        if (!(lowest >= best_min)) return false;  // also rejects NaN (zero-volume element)
+        if (lowest < best_min) return false;
         best_min = lowest;
         best = ElementHit{e, w, 0.0};
         return lowest >= 0.0;  // inside: no other element can be better in a valid mesh
@@ -446,6 +466,9 @@ std::optional<ElementHit> ElementLocator::nearest(const Eigen::Vector3d& p,
                                                   double max_distance) const {
   const Impl& m = *impl_;
   if (!(max_distance >= 0.0)) return std::nullopt;
+  // inside the mesh the (cheaper) point location answers; the distance search below would
+  // open every node within max_distance before it met the containing element
+  if (auto in = locate(p, 0.0)) return in;
   std::optional<ElementHit> best;
   double best_d2 = max_distance * max_distance;
   // the four faces of a positive tetrahedron, each opposite node `k`
@@ -492,9 +515,9 @@ namespace {
 
 struct Obstacle {
   std::string name;
-  Eigen::Matrix3Xd x;                   // vertices [m]
+  Eigen::Matrix3Xd x;  // vertices [m]
   std::vector<std::array<int, 3>> tris;
-  Vec3 lo, hi;                          // bounding box [m]
+  Vec3 lo, hi;  // bounding box [m]
   std::unique_ptr<BulletTriangleTree> tree;
 
   Vec3 normal(int t) const {
@@ -524,8 +547,7 @@ void check_obstacle(const std::string& name, const Eigen::Matrix3Xd& v,
     for (int n : f)
       if (n < 0 || n >= v.cols()) {
         std::ostringstream s;
-        s << "triangle " << t << ": vertex index " << n << " out of range [0, " << v.cols()
-          << ")";
+        s << "triangle " << t << ": vertex index " << n << " out of range [0, " << v.cols() << ")";
         bad_mesh(name, s.str());
       }
     const Vec3 a = v.col(f[0]), b = v.col(f[1]), c = v.col(f[2]);
@@ -558,31 +580,16 @@ void check_obstacle(const std::string& name, const Eigen::Matrix3Xd& v,
   }
 }
 
-// Generalised winding number of the closed surface around p: the solid angles of its
-// triangles summed over 4 pi (1 inside, 0 outside), each from the tangent-half-angle formula
-// tan(omega/2) = a.(b x c) / (|a||b||c| + (a.b)|c| + (a.c)|b| + (b.c)|a|) of Van Oosterom and
-// Strackee. Exact, O(triangles), used only when the rays are ambiguous.
-double winding_number(const Obstacle& o, const Vec3& p) {
-  double sum = 0.0;
-  for (const auto& f : o.tris) {
-    const Vec3 a = o.x.col(f[0]) - p, b = o.x.col(f[1]) - p, c = o.x.col(f[2]) - p;
-    const double la = a.norm(), lb = b.norm(), lc = c.norm();
-    const double num = a.dot(b.cross(c));
-    const double den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
-    sum += 2.0 * std::atan2(num, den);
-  }
-  return sum / (4.0 * std::numbers::pi);
-}
-
 // Parity of the crossings of a ray from p: odd inside. A ray through an edge or vertex, or
-// grazing a face, can miscount, so such a ray is discarded and the next direction tried.
+// grazing a face, can miscount, so such a ray is discarded and the next direction tried; when
+// all are ambiguous (p on the surface, or an unlucky mesh) the winding number decides.
 bool inside_obstacle(const Obstacle& o, const Vec3& p) {
   if ((p.array() < o.lo.array()).any() || (p.array() > o.hi.array()).any()) return false;
   // directions of no special alignment with axis-aligned or symmetric meshes
   static const std::array<Vec3, 3> kDirs = {Vec3(0.5377, 0.3112, 0.7837).normalized(),
                                             Vec3(-0.6211, 0.7113, -0.3290).normalized(),
                                             Vec3(0.2447, -0.8836, 0.3991).normalized()};
-  const double length = 2.0 * (o.hi - o.lo).norm() + 1.0;
+  const double length = 2.0 * (o.hi - o.lo).norm();  // from inside the box to beyond it
   constexpr double kEdgeGuard = 1e-7;  // weights this close to an edge make the ray ambiguous
   for (const Vec3& dir : kDirs) {
     const Vec3 d = length * dir;
@@ -608,7 +615,7 @@ bool inside_obstacle(const Obstacle& o, const Vec3& p) {
     });
     if (!ambiguous) return crossings % 2 == 1;
   }
-  return winding_number(o, p) > 0.5;
+  return winding_number(o.x, o.tris, p) > 0.5;
 }
 
 }  // namespace

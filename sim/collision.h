@@ -5,7 +5,7 @@
 // this header); the exact tests (segment/triangle, point/triangle, barycentrics) are ours, in
 // double precision. All lengths in metres.
 //
-// [SECTION] helpers          tet_barycentric
+// [SECTION] helpers          tet_barycentric, winding_number
 // [SECTION] SurfaceCollider  the tissue boundary surface, refitted as nodes move
 // [SECTION] ElementLocator   point location in the deformed tetrahedral mesh
 // [SECTION] ObstacleSet      static closed triangle meshes
@@ -25,9 +25,15 @@ namespace acus::sim {
 // [SECTION] helpers
 
 /// Barycentric weights (w0..w3, sum 1) of `p` in tetrahedron `tet` of positions `x` (3 x n) [m]:
-/// p = sum_i w_i x_i. Cramer's rule on the edge vectors; NaN for a zero-volume element.
+/// p = sum_i w_i x_i, by Cramer's rule on the edge vectors; not finite for a zero-volume element.
 Eigen::Vector4d tet_barycentric(const Eigen::Matrix3Xd& x, const std::array<int, 4>& tet,
                                 const Eigen::Vector3d& p);
+
+/// Generalised winding number of the triangles (counter-clockwise seen from outside) around `p`:
+/// the sum of their solid angles seen from `p` over 4 pi. For a closed surface 1 inside, 0
+/// outside, 1/2 on it; exact but O(triangles).
+double winding_number(const Eigen::Matrix3Xd& vertices,
+                      const std::vector<std::array<int, 3>>& triangles, const Eigen::Vector3d& p);
 
 // ---------------------------------------------------------------------------------------------
 // [SECTION] SurfaceCollider
@@ -84,8 +90,8 @@ class SurfaceCollider {
 
 /// An element of the tetrahedral mesh and a point in it.
 struct ElementHit {
-  int element = -1;                                 // index into the tetrahedra
-  Eigen::Vector4d bary = Eigen::Vector4d::Zero();   // weights of the 4 nodes, sum 1
+  int element = -1;                                // index into the tetrahedra
+  Eigen::Vector4d bary = Eigen::Vector4d::Zero();  // weights of the 4 nodes, sum 1
   double distance = 0.0;  // nearest(): distance from the query to the element [m] (0 inside)
 };
 

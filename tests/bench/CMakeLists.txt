@@ -13,3 +13,9 @@ target_compile_definitions(acus_tissue_profile PRIVATE ACUS_SOURCE_DIR="${PROJEC
 # Tests of the tissue solver's fast paths (closed-form co-rotated stiffness, matrix-free
 # product, Newton rotation extraction, the shared element pass); part of ctest.
 acus_test(tissue_fast_path_tests SOURCES tissue_fast_path_test.cpp LIBS acus_sim)
+
+# Costs of the CD-stage geometric queries (sim/collision.h) at bench-tissue size; only acus_sim
+# and Google Benchmark, not part of ctest: build/tests/bench/acus_collision_bench
+add_executable(acus_collision_bench collision_bench.cpp)
+target_link_libraries(acus_collision_bench PRIVATE acus_sim benchmark::benchmark
+                      benchmark::benchmark_main)

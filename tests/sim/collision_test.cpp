@@ -1,7 +1,7 @@
 #include "sim/collision.h"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <algorithm>
 #include <cmath>
@@ -155,10 +155,10 @@ TEST_F(CollisionSurface, FirstOfTwoCrossingsAndLeavingThroughASide) {
 }
 
 TEST_F(CollisionSurface, SegmentsThatCrossNothing) {
-  EXPECT_FALSE(collider.first_hit(Vec3(0, 0, 0.01), Vec3(0.002, 0.001, 0.001)));  // above
+  EXPECT_FALSE(collider.first_hit(Vec3(0, 0, 0.01), Vec3(0.002, 0.001, 0.001)));    // above
   EXPECT_FALSE(collider.first_hit(Vec3(0, 0, -0.01), Vec3(0.002, 0.001, -0.005)));  // inside
-  EXPECT_FALSE(collider.first_hit(Vec3(0, 0, 0.01), Vec3(0, 0, 0.01)));  // zero length
-  EXPECT_FALSE(collider.first_hit(Vec3(0.02, 0, 0.01), Vec3(0.02, 0, -0.03)));  // beside
+  EXPECT_FALSE(collider.first_hit(Vec3(0, 0, 0.01), Vec3(0, 0, 0.01)));             // zero length
+  EXPECT_FALSE(collider.first_hit(Vec3(0.02, 0, 0.01), Vec3(0.02, 0, -0.03)));      // beside
 }
 
 TEST_F(CollisionSurface, ThroughANodeAndAnEdgeIsNotLost) {
@@ -290,9 +290,9 @@ TEST(CollisionLocator, OutsideAndOnTheBoundary) {
   const TetMesh m = small_box();
   const ElementLocator loc(m.tets, m.nodes);
   EXPECT_FALSE(loc.locate(Vec3(1.0, 0.0, 0.0)));
-  EXPECT_FALSE(loc.locate(Vec3(0.0021, 0.0013, 1e-6)));   // just above the entry surface
+  EXPECT_FALSE(loc.locate(Vec3(0.0021, 0.0013, 1e-6)));        // just above the entry surface
   EXPECT_FALSE(loc.locate(Vec3(kSx / 2 + 1e-6, 0.0, -0.01)));  // just beside a side
-  const auto top = loc.locate(Vec3(0.0021, 0.0013, 0.0));  // on it
+  const auto top = loc.locate(Vec3(0.0021, 0.0013, 0.0));      // on it
   ASSERT_TRUE(top);
   EXPECT_GE(top->bary.minCoeff(), -1e-9);
   const auto corner = loc.locate(box_lo());
@@ -359,12 +359,12 @@ TriMesh cube(const Vec3& c, double h) {
 // icosahedron subdivided `levels` times, vertices on the sphere of radius r around c
 TriMesh icosphere(const Vec3& c, double r, int levels) {
   const double g = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<Vec3> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g},  {0, 1, g},
-                         {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1},  {-g, 0, -1}, {-g, 0, 1}};
-  std::vector<std::array<int, 3>> t = {
-      {0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-      {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
-      {3, 8, 9},  {4, 9, 5},  {2, 4, 11},  {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  std::vector<Vec3> v = {{-1, g, 0},  {1, g, 0},  {-1, -g, 0}, {1, -g, 0}, {0, -1, g},  {0, 1, g},
+                         {0, -1, -g}, {0, 1, -g}, {g, 0, -1},  {g, 0, 1},  {-g, 0, -1}, {-g, 0, 1}};
+  std::vector<std::array<int, 3>> t = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
+                                       {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
+                                       {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
+                                       {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
   for (auto& p : v) p.normalize();
   for (int l = 0; l < levels; ++l) {
     std::map<std::pair<int, int>, int> mid;
@@ -517,6 +517,21 @@ TEST_F(CollisionObstacles, ClosestWithSignedDepthAndNormal) {
   EXPECT_EQ(h->obstacle, 1);
   EXPECT_NEAR(h->depth, kRadius - 0.015, 0.03 * kRadius);
   EXPECT_GT(h->normal.z(), 0.95);
+}
+
+TEST(CollisionWindingNumber, ClosedFormsOfTheCube) {
+  const TriMesh c = cube(kCubeCentre, kHalf);
+  EXPECT_NEAR(winding_number(c.v, c.t, kCubeCentre), 1.0, 1e-14);
+  EXPECT_NEAR(winding_number(c.v, c.t, kCubeCentre + Vec3(0.009, -0.004, 0.0093)), 1.0, 1e-13);
+  EXPECT_NEAR(winding_number(c.v, c.t, kCubeCentre + Vec3(0.011, 0.0, 0.0)), 0.0, 1e-13);
+  EXPECT_NEAR(winding_number(c.v, c.t, Vec3(1.0, 2.0, 3.0)), 0.0, 1e-13);
+  // from the centre each face subtends a sixth of the sphere
+  const std::vector<std::array<int, 3>> face(c.t.begin(), c.t.begin() + 2);
+  EXPECT_NEAR(winding_number(c.v, face, kCubeCentre), 1.0 / 6.0, 1e-14);
+  // reversed orientation counts negatively
+  auto flipped = c.t;
+  for (auto& t : flipped) std::swap(t[1], t[2]);
+  EXPECT_NEAR(winding_number(c.v, flipped, kCubeCentre), -1.0, 1e-14);
 }
 
 std::string add_error(const TriMesh& m) {
