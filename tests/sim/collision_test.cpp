@@ -578,5 +578,23 @@ TEST(CollisionObstacleErrors, BadMeshesAreRefusedWithAReason) {
   expect_contains(add_error(m), "inside-out");
 }
 
+#ifdef EIGEN_RUNTIME_NO_MALLOC
+// Built only with -DEIGEN_RUNTIME_NO_MALLOC (for every translation unit) and assertions on:
+// Eigen then asserts on any heap allocation while it is disallowed. The refits run every step.
+TEST(CollisionRefit, UpdatesAndQueriesDoNotAllocate) {
+  const TetMesh m = small_box();
+  SurfaceCollider surface(boundary_surface(m), m.nodes);
+  ElementLocator locator(m.tets, m.nodes);
+  const Eigen::Matrix3Xd moved = m.nodes.colwise() + Vec3(0.001, 0.002, -0.003);
+  Eigen::internal::set_is_malloc_allowed(false);
+  surface.update(moved);
+  locator.update(moved);
+  const bool hit = surface.first_hit(Vec3(0, 0, 0.01), Vec3(0, 0, -0.01)).has_value();
+  const bool in = locator.locate(Vec3(0.001, 0.001, -0.01)).has_value();
+  Eigen::internal::set_is_malloc_allowed(true);
+  EXPECT_TRUE(hit && in);
+}
+#endif
+
 }  // namespace
 }  // namespace acus::sim
