@@ -154,10 +154,22 @@ int cmd_run(const RunOptions& o) {
   std::vector<double> step_s;
   std::map<std::string, std::vector<double>> stage_s;
   const double h = session->simulation().model().solver.time_step;
+  // every step's tip and base force (issue 4 item 4)
+  nlohmann::json tip_trajectory = nlohmann::json::array();
+  nlohmann::json base_force = nlohmann::json::array();
+  int constraint_not_converged = 0;
   while (session->snapshot().time + 0.5 * h < seconds && !session->simulation().paused()) {
     session->step();
-    step_s.push_back(session->snapshot().step_seconds);
-    for (const auto& st : session->snapshot().stages) stage_s[st.name].push_back(st.seconds);
+    const sim::Snapshot& snap = session->snapshot();
+    step_s.push_back(snap.step_seconds);
+    for (const auto& st : snap.stages) stage_s[st.name].push_back(st.seconds);
+    if (o.report) {
+      tip_trajectory.push_back(
+          {{"t_s", snap.time}, {"tip_m", {snap.needle_tip.x(), snap.needle_tip.y(), snap.needle_tip.z()}}});
+      base_force.push_back(
+          {{"t_s", snap.time}, {"force_n", {snap.base_force.x(), snap.base_force.y(), snap.base_force.z()}}});
+    }
+    constraint_not_converged += !snap.constraint_converged;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
   const SessionStatus& st = session->status();
@@ -218,6 +230,19 @@ int cmd_run(const RunOptions& o) {
                    {"problem", session->snapshot().problem},
                    {"retried_steps", session->simulation().retried_steps()}};
     j["log"] = st.log;
+    j["tip_trajectory"] = std::move(tip_trajectory);
+    j["base_force"] = std::move(base_force);
+    nlohmann::json events = nlohmann::json::array();
+    for (const sim::SimEvent& e : session->snapshot().events) {
+      nlohmann::json je = {{"t_s", e.t_s}, {"kind", e.kind}, {"depth_m", e.depth_m},
+                           {"material_depth_m", e.material_depth_m}};
+      if (e.layer >= 0) je["layer"] = e.layer_name;
+      if (e.rupture) je["rupture"] = true;
+      events.push_back(std::move(je));
+    }
+    j["events"] = std::move(events);
+    j["constraints"] = {{"rows", session->snapshot().constraint_rows},
+                        {"steps_not_converged", constraint_not_converged}};
     std::ofstream f(*o.report);
     if (!f) {
       std::cerr << "acus: " << *o.report << ": cannot write the report\n";
@@ -247,6 +272,13 @@ int cmd_bench(const BenchOptions& o) {
   if (!session) return code;
   std::vector<double> step_s, publish_s;
   std::map<std::string, std::vector<double>> stage_s;
+  const double warmup = o.warmup > 0.0 ? o.warmup : session->scenario().bench_warmup;
+  if (warmup > 0.0) session->run_until(warmup);  // e.g. insert the needle first
+  if (session->simulation().paused()) {
+    std::cerr << "acus: bench: " << o.scenario << ": " << session->snapshot().problem << "\n";
+    return kExitFailure;
+  }
+  double rows = 0.0;
   for (int i = 0; i < o.steps; ++i) {
     const auto t0 = Clock::now();
     session->step();  // the simulation step, then publishing the snapshot and the devices
@@ -254,6 +286,7 @@ int cmd_bench(const BenchOptions& o) {
     step_s.push_back(session->snapshot().step_seconds);
     publish_s.push_back(total - session->snapshot().step_seconds);
     for (const auto& st : session->snapshot().stages) stage_s[st.name].push_back(st.seconds);
+    rows += session->snapshot().constraint_rows / static_cast<double>(o.steps);
   }
   stage_s["publish"] = publish_s;
   auto summary = [](const std::vector<double>& v) {
@@ -284,6 +317,8 @@ int cmd_bench(const BenchOptions& o) {
     j["nodes"] = nodes;
     j["elements"] = model.mesh.tets.size();
     j["dofs"] = 3 * nodes;
+    j["constraint_rows"] = rows;
+    j["warmup_s"] = warmup;
     nlohmann::json stages = nlohmann::json::object();
     for (const auto& [name, v] : stage_s) {
       const Stats s = summary(v);
@@ -309,11 +344,24 @@ int cmd_bench(const BenchOptions& o) {
   }
   std::printf("%s: %ld nodes, %zu elements, %ld DOF, %d steps\n", o.scenario.c_str(), nodes,
               model.mesh.tets.size(), 3 * nodes, o.steps);
-  std::printf("%-22s %10s %10s %10s %10s\n", "stage [ms]", "min", "mean", "median", "max");
+  std::printf("constraint rows %.1f (mean), warm-up %.2f s\n", rows, warmup);
+  // seed 000's timing table: min, mean, max and share of the mean step; the tissue's
+  // sub-stages of FM (assemble, factorise, solve) are indented
+  std::printf("%-22s %10s %10s %10s %10s %7s\n", "stage [ms]", "min", "mean", "median", "max", "%");
+  const char* order[] = {"FM", "assemble", "factorise", "solve", "CD", "CC", "SC", "correction"};
+  std::vector<std::string> names;
+  for (const char* n : order) {
+    if (stage_s.count(n)) names.push_back(n);
+  }
   for (const auto& [name, v] : stage_s) {
-    const Stats s = summary(v);
-    std::printf("%-22s %10.4f %10.4f %10.4f %10.4f\n", name.c_str(), 1e3 * s.min, 1e3 * s.mean,
-                1e3 * s.median, 1e3 * s.max);
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  }
+  for (const std::string& name : names) {
+    const Stats s = summary(stage_s[name]);
+    const bool sub = name == "assemble" || name == "factorise" || name == "solve";
+    std::printf("%-22s %10.4f %10.4f %10.4f %10.4f %6.1f%%\n", (sub ? "  " + name : name).c_str(),
+                1e3 * s.min, 1e3 * s.mean, 1e3 * s.median, 1e3 * s.max,
+                total.mean > 0 ? 100.0 * s.mean / total.mean : 0.0);
   }
   std::printf("%-22s %10.4f %10.4f %10.4f %10.4f  (p99 %.4f ms, %.0f Hz)\n", "step (total)",
               1e3 * total.min, 1e3 * total.mean, 1e3 * total.median, 1e3 * total.max,

@@ -32,6 +32,7 @@ struct ScreenshotOptions {
 struct BenchOptions {
   std::string scenario;
   int steps = 200;
+  double warmup = 0.0;              // simulated seconds run untimed first (e.g. to insert)
   bool json = false;
   int frames = 0;                   // also time this many offscreen UI frames
   int width = 1280, height = 720;   // frame size [px]

@@ -79,6 +79,10 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::Validator(existing_file, "FILE"));
   bench_cmd->add_option("--steps", bench.steps, "Number of steps")->check(CLI::Range(1, 1000000));
+  bench_cmd->add_option("--warmup-seconds", bench.warmup,
+                        "Simulated seconds run untimed before the timed steps (default: the "
+                        "scenario's [bench] warmup_s, else 0)")
+      ->check(CLI::Range(0.0, 3600.0));
   bench_cmd->add_flag("--json", bench.json, "Print JSON instead of a table");
   bench_cmd->add_option("--frames", bench.frames, "Also time N offscreen UI frames (OSMesa)")
       ->check(CLI::Range(0, 100000));

@@ -796,10 +796,27 @@ void read_catalogue_needle(const Reader& t, sim::NeedleParams& n) {
   n.density = found.spec->density;
 }
 
-void read_needle(const Reader& t, sim::NeedleParams& n) {
+// [interaction]: how the needle and the tissue act on each other (sim/needle_tissue.h)
+void read_interaction(const Reader& t, sim::InteractionParams& ip) {
+  t.allow_only({"enabled", "load_radius_mm", "contact_radius_mm", "contact_friction",
+                "tip_anchor_distance_mm", "bevel_steering", "constraint_iterations",
+                "constraint_tolerance_mm", "needle_damping"});
+  t.get_bool("enabled", ip.enabled);
+  t.get_number("load_radius_mm", ip.load_radius, units::kMm, Range::at_least(0).at_most(50));
+  t.get_number("contact_radius_mm", ip.contact_radius, units::kMm, Range::at_least(0).at_most(50));
+  t.get_number("contact_friction", ip.contact_friction, 1.0, Range::at_least(0).at_most(10));
+  t.get_number("tip_anchor_distance_mm", ip.tip_anchor_distance, units::kMm,
+               Range::above(0).at_most(20));
+  t.get_number("bevel_steering", ip.bevel_steering, 1.0, Range::at_least(0).at_most(10));
+  t.get_integer("constraint_iterations", ip.pgs_max_iterations, Range::at_least(1).at_most(100000));
+  t.get_number("constraint_tolerance_mm", ip.pgs_tolerance, units::kMm, Range::above(0).at_most(1));
+  t.get_number("needle_damping", ip.needle_damping, 1.0, Range::at_least(0).at_most(1e4));
+}
+
+void read_needle(const Reader& t, sim::NeedleParams& n, sim::InteractionParams& ip) {
   t.allow_only({"catalogue", "catalogue_file", "name", "length_mm", "outer_diameter_mm",
                 "inner_diameter_mm", "young_modulus_gpa", "shear_modulus_gpa", "bevel_angle_deg",
-                "beams"});
+                "beams", "constraint_distance_mm"});
   if (t.has("catalogue_file") && !t.has("catalogue")) {
     t.fail("catalogue_file", "is only used with needle.catalogue");
     return;
@@ -817,6 +834,13 @@ void read_needle(const Reader& t, sim::NeedleParams& n) {
   if (has_e && !has_g) n.shear_modulus = n.young_modulus / (2.0 * (1.0 + kNeedlePoisson));
   t.get_number("bevel_angle_deg", n.bevel_angle, units::kDeg, Range::above(0).below(90));
   t.get_integer("beams", n.beams, Range::at_least(2).at_most(1000));
+  if (t.get_number("constraint_distance_mm", ip.constraint_distance, units::kMm, Range::above(0)) &&
+      ip.constraint_distance >= n.length) {
+    t.fail("constraint_distance_mm", "must be shorter than the needle (" +
+                                         fmt(units::to_mm(n.length)) + " mm), got " +
+                                         fmt(units::to_mm(ip.constraint_distance)));
+    return;
+  }
   if (t.checker().failed() || n.inner_diameter < n.outer_diameter) return;
   const std::string inner = fmt(units::to_mm(n.inner_diameter));
   const std::string outer = fmt(units::to_mm(n.outer_diameter));
@@ -882,12 +906,18 @@ void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
 
 void read_scenario(const Reader& root, Scenario& s) {
   root.allow_only(
-      {"scenario", "simulation", "phantom", "needle", "procedure", "targets", "probes", "devices"});
+      {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
+       "devices", "bench"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
   if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
   const std::optional<Reader> needle = root.table("needle");
-  if (needle) read_needle(*needle, s.model.needle);
+  if (needle) read_needle(*needle, s.model.needle, s.model.interaction);
+  if (const auto t = root.table("interaction")) read_interaction(*t, s.model.interaction);
+  if (const auto t = root.table("bench")) {
+    t->allow_only({"warmup_s"});
+    t->get_number("warmup_s", s.bench_warmup, 1.0, Range::at_least(0).at_most(3600));
+  }
   const std::optional<Reader> procedure = root.table("procedure");
   if (procedure) read_procedure(*procedure, s.procedure);
   check_depth(procedure, needle, s.procedure, s.model.needle, root.checker());

@@ -38,6 +38,7 @@ struct Scenario {
   ProcedureParams procedure;
   std::vector<Target> targets;
   devices::EmTrackerParams em_tracker;
+  double bench_warmup = 0.0;        // [bench] warmup_s: untimed simulated seconds of acus bench
   std::vector<int> probe_lines;     // line of each [[probes]] entry, for build-time messages
   std::vector<int> prescribed_lines;  // line of each [[phantom.prescribed]] entry
 };

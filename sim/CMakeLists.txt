@@ -13,6 +13,7 @@ add_library(acus_sim
   needle_catalogue.cpp
   constraint_solver.cpp
   collision.cpp
+  needle_tissue.cpp
 )
 target_include_directories(acus_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_sim PUBLIC Eigen3::Eigen Threads::Threads

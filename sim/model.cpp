@@ -40,6 +40,33 @@ std::optional<BoxFace> parse_box_face(const std::string& s) {
 ModelBuild build_model(const ModelParams& params) {
   ModelBuild out;
   Model m;
+  {
+    // the needle and its interaction (messages name the scenario keys' meaning, SI inside)
+    const NeedleParams& n = params.needle;
+    const InteractionParams& ip = params.interaction;
+    if (n.beams < 2) {
+      out.errors.push_back("needle: " + std::to_string(n.beams) + " beams (at least 2 needed)");
+    }
+    if (!(n.length > 0.0) || !(n.outer_diameter > n.inner_diameter) || !(n.inner_diameter >= 0.0)) {
+      out.errors.push_back("needle: length and diameters must be positive, inner < outer");
+    }
+    if (!(n.bevel_angle > 0.0 && n.bevel_angle < 0.5 * 3.14159265358979323846)) {
+      out.errors.push_back("needle: bevel angle must be in (0, 90) degrees");
+    }
+    if (!(ip.constraint_distance > 0.0) || !(ip.constraint_distance < n.length)) {
+      out.errors.push_back("needle: constraint distance " +
+                           std::to_string(ip.constraint_distance * 1e3) +
+                           " mm must be > 0 and shorter than the needle (" +
+                           std::to_string(n.length * 1e3) + " mm)");
+    }
+    if (!(ip.tip_anchor_distance > 0.0) || !(ip.load_radius >= 0.0) ||
+        !(ip.contact_radius >= 0.0) ||
+        !(ip.contact_friction >= 0.0) || !(ip.pgs_tolerance > 0.0) ||
+        ip.pgs_max_iterations < 1 || !(ip.needle_damping >= 0.0)) {
+      out.errors.push_back("interaction: anchor distance, tolerance and iterations must be > 0");
+    }
+    if (!out.errors.empty()) return out;
+  }
   if (params.mesh_file) {
     std::vector<std::string> names;
     for (const Material& mat : params.layers) names.push_back(mat.name);
@@ -65,6 +92,7 @@ ModelBuild build_model(const ModelParams& params) {
   m.surface = boundary_surface(m.mesh);
   m.layers = params.layers;
   m.needle = params.needle;
+  m.interaction = params.interaction;
   m.solver = params.solver;
   m.box_min = m.mesh.nodes.rowwise().minCoeff();
   m.box_max = m.mesh.nodes.rowwise().maxCoeff();

@@ -40,6 +40,29 @@ struct NeedleParams {
   int beams = 20;                   // number of beam elements
 };
 
+/// Needle–tissue interaction settings (issue 4; seed 000's constraint pipeline, seed 002's
+/// constraint distance).
+struct InteractionParams {
+  bool enabled = true;                 // false: the needle is a kinematic straight shaft that
+                                       // does not touch the tissue
+  double constraint_distance = 5e-3;   // spacing of the sliding points along the inserted
+                                       // shaft [m] (seed 002)
+  double tip_anchor_distance = 0.5e-3; // the tip's tissue point is renewed after this advance [m]
+  double load_radius = 2e-3;           // constraint loads in the tissue (tip, sliding points)
+                                       // spread over the nodes within this radius [m] (see
+                                       // TissuePoint)
+  double contact_radius = 5e-3;        // the same for the tip pressing on a surface before
+                                       // puncture: the skin or capsule is a membrane that
+                                       // spreads the tip's load [m]
+  double contact_friction = 1.0;       // Coulomb coefficient of the tip on a surface before
+                                       // puncture (a sharp tip does not skate) [-]
+  double bevel_steering = 1.0;         // gain on the bevel's turn of the cutting direction [-]
+                                       // (0: a symmetric tip that cuts along its axis)
+  int pgs_max_iterations = 200;        // SC: cap on the Gauss–Seidel sweeps
+  double pgs_tolerance = 1e-7;         // SC: residual to stop at [m]
+  double needle_damping = 0.0;         // Rayleigh mass damping of the needle [1/s]
+};
+
 /// A face of the phantom's bounding box, used to name fixed boundaries.
 enum class BoxFace { XMin, XMax, YMin, YMax, ZMin, ZMax };
 
@@ -108,6 +131,7 @@ struct ModelParams {
   double mesh_unit = 1e-3;             // length of one file unit [m] (1e-3: the file is in mm)
   std::vector<Material> layers{Material{}};  // one per layer, top first
   NeedleParams needle;
+  InteractionParams interaction;
   SolverParams solver;
   std::vector<BoxFace> fixed_faces{BoxFace::ZMin};
   std::vector<FixedPlane> fixed_planes;
@@ -121,6 +145,7 @@ struct Model {
   std::vector<SurfaceTriangle> surface;     // boundary triangles, outward
   std::vector<Material> layers;             // materials, index = layer tag
   NeedleParams needle;
+  InteractionParams interaction;
   SolverParams solver;
   std::vector<int> fixed_nodes;             // sorted node indices with zero displacement
   std::vector<Probe> probes;                // located probes, in declaration order

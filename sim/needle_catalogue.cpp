@@ -39,7 +39,15 @@ std::string fmt(double v) {
   return buf;
 }
 
-std::string quote(std::string_view s) { return "\"" + std::string(s) + "\""; }
+std::string quote(std::string_view s) {
+  // built by appends: GCC 12 warns (-Wrestrict, a known false positive) on "\"" + string
+  std::string out;
+  out.reserve(s.size() + 2);
+  out += '"';
+  out.append(s);
+  out += '"';
+  return out;
+}
 
 // A scalar as written: `-1`, `0.5`, `20.0`, `nan`, `"text"`, `true`.
 std::string value_text(const toml::node& n) {

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <string_view>
 
+#include "sim/needle_tissue.h"
 #include "sim/tissue_solver.h"
 
 namespace acus::sim {
@@ -50,15 +51,6 @@ std::shared_ptr<const SurfaceTopology> make_topology(const Model& m) {
 
 }  // namespace
 
-void place_straight_needle(const NeedleParams& needle, const Pose& base, Eigen::Matrix3Xd& nodes) {
-  const int n = needle.beams + 1;
-  if (nodes.cols() != n) nodes.resize(3, n);
-  const Eigen::Vector3d axis = base.linear().col(2);
-  for (int i = 0; i < n; ++i) {
-    nodes.col(i) = base.translation() + axis * (needle.length * i / needle.beams);
-  }
-}
-
 State make_rest_state(const Model& model, const Pose& needle_base) {
   State s;
   s.x = model.mesh.nodes;
@@ -66,7 +58,10 @@ State make_rest_state(const Model& model, const Pose& needle_base) {
   s.f_ext = Eigen::Matrix3Xd::Zero(3, model.mesh.nodes.cols());
   s.tet_von_mises = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(model.mesh.tets.size()));
   s.needle_base = needle_base;
-  place_straight_needle(model.needle, needle_base, s.needle_nodes);
+  s.needle = make_straight_beam_state(beam_params_from_needle(model.needle, model.needle.density),
+                                      needle_base);
+  s.interaction.punctured.assign(model.layers.size(), 0);
+  s.interaction.last_tip = s.needle.x.col(s.needle.x.cols() - 1);
   return s;
 }
 
@@ -76,6 +71,7 @@ Simulation::Simulation(Model model, const Pose& initial_base)
   topology_ = make_topology(model_);
   stages_.reserve(8);
   tissue_ = std::make_unique<TissueSolver>(model_, model_.solver.tissue);
+  if (model_.interaction.enabled) needle_ = std::make_unique<NeedleTissue>(model_);
   apply_prescribed(0.0);
   if (model_.solver.start_at_equilibrium || model_.solver.mode == IntegrationMode::Static) {
     const TissueSolveReport r = tissue_->static_solve(state_);
@@ -169,7 +165,18 @@ void Simulation::step(const StepInputs& inputs) {
   stages_.clear();
   report_ = StepReport{};
   const double h = model_.solver.time_step;
-  // FM: free motion of the tissue (the needle does not act on it yet)
+  StepInputs in = inputs;
+  if (!in.needle_base.matrix().allFinite()) {
+    // a bad command is refused, the needle stays where it was
+    report_.problem = "step " + std::to_string(state_.step + 1) +
+                      ": the needle base pose is not finite (NaN or infinite); it was ignored "
+                      "and the needle kept its last pose";
+    in.needle_base = state_.needle_base;
+  }
+  const auto fm0 = Clock::now();
+  if (needle_) needle_->apply_predicted_forces(state_);
+  // FM: free motion of the tissue (the needle acts on it through the correction below)
+  const std::string input_problem = report_.problem;
   if (!advance_tissue(h)) {
     paused_ = true;
     report_.ok = false;
@@ -180,11 +187,30 @@ void Simulation::step(const StepInputs& inputs) {
     step_seconds_ = seconds_since(t0);
     return;
   }
-  // kinematic needle: the shaft follows the base pose rigidly
-  {
+  if (report_.problem.empty()) report_.problem = input_problem;
+  stage_add("FM", seconds_since(fm0));
+  if (needle_) {
+    rupture_retry_ = false;
+    if (!interact(in, h, t0)) {
+      if (!rupture_retry_) return;
+      // redo the step once with the ruptured layer
+      needle_->apply_predicted_forces(state_);
+      if (!advance_tissue(h)) {
+        paused_ = true;
+        report_.ok = false;
+        report_.problem = "step " + std::to_string(state_.step + 1) + ": " + report_.problem +
+                          " after a rupture; simulation paused";
+        step_seconds_ = seconds_since(t0);
+        return;
+      }
+      if (!interact(in, h, t0)) return;
+    }
+  } else {
+    // kinematic needle: the shaft follows the base pose rigidly and does not touch the tissue
     const auto ts = Clock::now();
     state_.needle_base = inputs.needle_base;
-    place_straight_needle(model_.needle, state_.needle_base, state_.needle_nodes);
+    state_.needle = make_straight_beam_state(
+        beam_params_from_needle(model_.needle, model_.needle.density), state_.needle_base);
     stage_add("needle kinematics", seconds_since(ts));
   }
   {
@@ -195,6 +221,60 @@ void Simulation::step(const StepInputs& inputs) {
   state_.time += h;
   ++state_.step;
   step_seconds_ = seconds_since(t0);
+}
+
+// The needle's free motion (part of FM) and the constraint stages CD, CC, SC and the
+// correction; false when the step failed (the state is rolled back and the simulation paused).
+bool Simulation::interact(const StepInputs& in, double h, Clock::time_point t0) {
+  NeedleTissue& nt = *needle_;
+  auto fail = [&](const std::string& why) {
+    state_ = backup_;  // the state at the start of the step
+    tissue_->reset_rotations(state_);
+    paused_ = true;
+    report_.ok = false;
+    report_.problem = "step " + std::to_string(state_.step + 1) + " (t = " +
+                      std::to_string(state_.time + h) + " s): " + why + "; simulation paused";
+    step_seconds_ = seconds_since(t0);
+    return false;
+  };
+  if (!nt.free_motion(state_, in.needle_base, h)) return fail(nt.report().problem);
+  stage_add("FM", nt.report().needle_fm_seconds);
+  nt.define(state_);
+  stage_add("CD", nt.report().cd_seconds);
+  if (!nt.compliance(*tissue_)) return fail(nt.report().problem);
+  stage_add("CC", nt.report().cc_seconds);
+  if (!nt.solve()) return fail(nt.report().problem);
+  stage_add("SC", nt.report().sc_seconds);
+  nt.correct(state_, *tissue_, h);
+  stage_add("correction", nt.report().correction_seconds);
+  report_.constraint_rows = nt.report().rows;
+  report_.constraint_iterations = nt.report().iterations;
+  report_.constraint_residual = nt.report().residual;
+  report_.constraint_converged = nt.report().converged;
+  if (!nt.report().converged && report_.problem.empty()) {
+    report_.problem = "step " + std::to_string(state_.step + 1) +
+                      ": the constraint solve stopped at its iteration cap (residual " +
+                      std::to_string(nt.report().residual) + " m)";
+  }
+  if (nt.report().rows > 0) {
+    const int bad = tissue_->find_bad_element(state_);
+    if (bad >= 0) {
+      // a tip pressing on an intact layer: the tissue under it fails, i.e. punctures; the
+      // step is redone from its start with the layer punctured
+      if (!rupture_retry_) {
+        State start = backup_;
+        if (nt.rupture(start)) {
+          state_ = std::move(start);
+          tissue_->reset_rotations(state_);
+          rupture_retry_ = true;
+          return false;
+        }
+      }
+      report_.bad_element = bad;
+      return fail("the needle's correction inverted element " + std::to_string(bad));
+    }
+  }
+  return true;
 }
 
 void Simulation::fill_snapshot(Snapshot& out) const {
@@ -217,12 +297,36 @@ void Simulation::fill_snapshot(Snapshot& out) const {
   for (int i = 0; i < n; ++i) {
     if (count[i] > 0) out.node_von_mises[i] /= static_cast<float>(count[i]);
   }
-  const int nn = static_cast<int>(state_.needle_nodes.cols());
+  const int nn = static_cast<int>(state_.needle.x.cols());
   out.needle.resize(nn);
-  for (int i = 0; i < nn; ++i) out.needle[i] = state_.needle_nodes.col(i).cast<float>();
+  for (int i = 0; i < nn; ++i) out.needle[i] = state_.needle.x.col(i).cast<float>();
   out.needle_radius = static_cast<float>(0.5 * model_.needle.outer_diameter);
   out.needle_base = state_.needle_base;
-  out.needle_tip = state_.needle_nodes.col(nn - 1);
+  out.needle_tip = state_.needle.x.col(nn - 1);
+  const InteractionState& is = state_.interaction;
+  out.base_force = is.base_force;
+  out.base_torque = is.base_torque;
+  out.tip_contact = is.phase == TipPhase::Contact ||
+                    (is.phase == TipPhase::Inside && is.anchor_layer >= 0 &&
+                     !is.punctured[is.anchor_layer]);
+  out.tip_layer = is.phase == TipPhase::Inside ? is.anchor_layer : -1;
+  out.insertion_depth = 0.0;
+  out.sliding_points.resize(is.sliding.size());
+  for (size_t i = 0; i < is.sliding.size(); ++i) {
+    const TissuePoint& tp = is.sliding[i].point;
+    Eigen::Vector3d p = tp.offset;
+    for (int k = 0; k < tp.count; ++k) p += tp.w[k] * state_.x.col(tp.node[k]);
+    out.sliding_points[i] = p.cast<float>();
+    out.insertion_depth = std::max(out.insertion_depth, model_.needle.length - is.sliding[i].s);
+  }
+  if (is.phase == TipPhase::Inside) {
+    out.insertion_depth = std::max(out.insertion_depth, 0.0);
+  }
+  out.events = is.events;
+  out.constraint_rows = report_.constraint_rows;
+  out.constraint_iterations = report_.constraint_iterations;
+  out.constraint_residual = report_.constraint_residual;
+  out.constraint_converged = report_.constraint_converged;
   out.box_min = model_.box_min;
   out.box_max = model_.box_max;
   out.stages = stages_;

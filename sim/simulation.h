@@ -2,11 +2,12 @@
 // sim::Simulation: owns a Model and its State and advances them one fixed step at a time
 // through named, timed stages (DESIGN.md: FM -> CD -> CC -> SC -> correction).
 //
-// Today the step runs the tissue's free motion (co-rotational FE, sim/tissue_solver.h) and the
-// stress, with the needle kinematic: a straight shaft carried by the base pose that does not
-// yet touch the tissue. The needle-tissue constraint stages (CD, CC, SC, correction) arrive with
-// issue 4; until then step() records only the stages it really runs.
+// The step: FM (the tissue's implicit Euler step, sim/tissue_solver.h, with its sub-stages
+// assemble / factorise / solve; the needle beam's), then the needle–tissue constraint stages
+// CD, CC, SC and the correction (sim/needle_tissue.h), then the stress. With the interaction
+// disabled the needle is a kinematic straight shaft that does not touch the tissue.
 
+#include <chrono>
 #include <memory>
 #include <string>
 #include <vector>
@@ -18,6 +19,7 @@
 namespace acus::sim {
 
 class TissueSolver;
+class NeedleTissue;
 
 /// Inputs of one step.
 struct StepInputs {
@@ -33,6 +35,10 @@ struct StepReport {
   int cg_iterations = 0;     // PCG iterations of the tissue solve
   bool factorised = false;   // a factorisation happened on the step's thread
   double residual = 0.0;     // relative residual of the tissue solve
+  int constraint_rows = 0;           // needle–tissue constraint rows
+  int constraint_iterations = 0;     // PGS sweeps
+  double constraint_residual = 0.0;  // PGS residual [m]
+  bool constraint_converged = true;  // false: the PGS hit its iteration cap (flagged, not fatal)
 };
 
 /// The simulation.
@@ -60,11 +66,14 @@ class Simulation {
   const StepReport& last_report() const { return report_; }
   /// True after a step failed at every retry; the message is in last_report().problem.
   bool paused() const { return paused_; }
+  /// The needle–tissue coupling (null when model().interaction.enabled is false).
+  const NeedleTissue* interaction() const { return needle_.get(); }
   /// Steps that needed at least one halving since the start.
   int64_t retried_steps() const { return retried_steps_; }
 
  private:
   bool advance_tissue(double h);
+  bool interact(const StepInputs& in, double h, std::chrono::steady_clock::time_point t0);
   void stage_add(const char* name, double seconds);
   void apply_prescribed(double t);
 
@@ -74,15 +83,15 @@ class Simulation {
   State backup_;
   Pose initial_base_;
   std::unique_ptr<TissueSolver> tissue_;
+  std::unique_ptr<NeedleTissue> needle_;  // null when the interaction is disabled
   std::shared_ptr<const SurfaceTopology> topology_;
   std::vector<StageTime> stages_;
   StepReport report_;
   bool paused_ = false;
+  bool rupture_retry_ = false;  // this step is being redone after a rupture
   int64_t retried_steps_ = 0;
   double step_seconds_ = 0.0;
 };
 
-/// Places the needle nodes along the base pose's z axis (a straight, undeformed shaft).
-void place_straight_needle(const NeedleParams& needle, const Pose& base, Eigen::Matrix3Xd& nodes);
 
 }  // namespace acus::sim

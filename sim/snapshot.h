@@ -37,6 +37,9 @@ struct SimEvent {
   int layer = -1;          // layer index (-1: none)
   std::string layer_name;  // layer name ("" when none)
   double depth_m = 0.0;    // tip depth below the rest entry surface [m]
+  double material_depth_m = 0.0;  // rest depth of the tissue point where it happened [m]
+  bool rupture = false;    // puncture: forced because the tissue under the tip failed (its
+                           // elements would have inverted) before the puncture force
 };
 
 /// A copy of the world after one step.

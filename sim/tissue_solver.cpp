@@ -455,6 +455,7 @@ struct TissueSolver::Impl {
   int steps_since_factor = 0;
   long generation = 0;                   // solves so far; a factor's generation is the solve
   long factor_gen = 0;                   // whose matrix it was made from
+  long factor_serial = 0;                // +1 whenever `factor` changes (compliance caches)
   // async worker
   std::thread worker;
   std::mutex mutex;
@@ -1000,6 +1001,7 @@ struct TissueSolver::Impl {
       spare = std::move(ready);
       factor_key = key;
       factor_gen = ready_gen;
+      ++factor_serial;
     }
   }
 
@@ -1284,6 +1286,7 @@ struct TissueSolver::Impl {
     }
     factor->rotations.assign(rot_q.begin(), rot_q.end());
     factor->single_ready = false;  // its copy (if any) is of the old values
+    ++factor_serial;
     rep.factor_seconds += since(t0);
     rep.factorised = true;
     steps_since_factor = 0;
@@ -1326,6 +1329,26 @@ TissueSolver::TissueSolver(const Model& model, const TissueSolverSettings& setti
 TissueSolver::~TissueSolver() = default;
 
 const Eigen::VectorXd& TissueSolver::lumped_mass() const { return impl_->mass; }
+
+long TissueSolver::factor_serial() const { return impl_->factor ? impl_->factor_serial : 0; }
+
+int TissueSolver::node_dof(int node) const {
+  const Impl& m = *impl_;
+  if (node < 0 || 3 * node >= static_cast<int>(m.dof.size())) return -1;
+  return m.dof[3 * node];
+}
+
+bool TissueSolver::factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b) {
+  Impl& m = *impl_;
+  if (!m.factor || b.rows() != m.n_free) return false;
+  Eigen::VectorXd in(m.n_free), out(m.n_free);
+  for (Eigen::Index j = 0; j < b.cols(); ++j) {
+    in = b.col(j);
+    m.factor_solve(in, out, true);
+    b.col(j) = out;
+  }
+  return true;
+}
 int TissueSolver::free_dofs() const { return impl_->n_free; }
 
 TissueSolveReport TissueSolver::dynamic_step(State& s, double h) {

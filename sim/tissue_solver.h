@@ -80,6 +80,22 @@ class TissueSolver {
   /// Number of free degrees of freedom (3 per node that is not fixed).
   int free_dofs() const;
 
+  /// Free-DOF index of node `node`'s x coordinate (y, z follow), -1 for a fixed node.
+  int node_dof(int node) const;
+
+  /// Constraint compliance (CC stage, issue 4): the serial number of the factor that
+  /// factor_solve_columns uses, i.e. the one the last solve used directly or as its PCG
+  /// preconditioner; it changes whenever another factor is swapped in or a factor is remade,
+  /// so compliance columns cached with it stay valid while it is unchanged. 0: no factor yet.
+  long factor_serial() const;
+
+  /// Solves A_F X = B in place for each column of B (free_dofs() rows) with A_F the matrix of
+  /// the current factor: the last step's A under every-step; an A a few steps old under every-n
+  /// and async (the compliance of Courtecuisse et al.'s asynchronous preconditioner). Uses the
+  /// single-precision copy of the factor when it has one. False without a factor or for a
+  /// wrong size.
+  bool factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b);
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

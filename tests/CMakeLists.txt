@@ -15,7 +15,7 @@ acus_test(sim_tests
   SOURCES sim/box_phantom_test.cpp sim/tet_mesh_test.cpp sim/triple_buffer_test.cpp
           sim/simulation_test.cpp sim/tissue_solver_test.cpp
           sim/mesh_io_test.cpp sim/timoshenko_beam_test.cpp
-          sim/constraint_solver_test.cpp sim/collision_test.cpp
+          sim/constraint_solver_test.cpp sim/collision_test.cpp sim/needle_tissue_test.cpp
   LIBS acus_sim)
 acus_test(devices_tests SOURCES devices/em_tracker_test.cpp LIBS acus_devices)
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)

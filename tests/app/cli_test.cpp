@@ -117,8 +117,14 @@ TEST_F(Cli, RunWritesAReportWithTheProcedure) {
   // the default procedure starts 10 mm above the entry at 5 mm/s: after 1 s the tip is 5 mm
   // short of the surface, so the insertion depth is still zero
   EXPECT_NEAR(j["insertion_depth_mm"].get<double>(), 0.0, 1e-9);
-  EXPECT_NEAR(j["needle_tip_mm"][2].get<double>(), 5.0, 1e-6);
+  // the needle is an elastic beam hanging from its base: it sags by micrometres
+  EXPECT_NEAR(j["needle_tip_mm"][2].get<double>(), 5.0, 1e-3);
   EXPECT_TRUE(j["timing"].contains("step_median_ms"));
+  ASSERT_EQ(j["tip_trajectory"].size(), 100u);
+  EXPECT_NEAR(j["tip_trajectory"][99]["tip_m"][2].get<double>(), 0.005, 1e-6);
+  ASSERT_EQ(j["base_force"].size(), 100u);
+  EXPECT_EQ(j["base_force"][99]["force_n"][2].get<double>(), 0.0);  // not touching yet
+  EXPECT_TRUE(j["events"].empty());
 }
 
 TEST_F(Cli, WholeProcedureReachesTheTargetDepth) {
@@ -129,8 +135,22 @@ TEST_F(Cli, WholeProcedureReachesTheTargetDepth) {
   // (10 mm standoff + 40 mm depth) / 5 mm/s = 10 s
   EXPECT_NEAR(j["simulated_s"].get<double>(), 10.0, 1e-9);
   EXPECT_NEAR(j["insertion_depth_mm"].get<double>(), 40.0, 1e-6);
-  // tracked distance to the target at 40 mm depth: only the EM noise (0.1 mm per axis) remains
-  EXPECT_LT(j["tracked_tip_target_distance_mm"].get<double>(), 0.6);
+  // tracked distance to the target at 40 mm depth: the EM noise (0.1 mm per axis) and the
+  // needle's deflection in the tissue (the mesh is not symmetric about the axis)
+  EXPECT_LT(j["tracked_tip_target_distance_mm"].get<double>(), 1.5);
+  // both gelatin layers punctured, in order, the second at its 20 mm interface (rest depth)
+  std::vector<std::string> punctured;
+  for (const auto& e : j["events"]) {
+    if (e["kind"] == "puncture") {
+      punctured.push_back(e["layer"].get<std::string>());
+      if (punctured.size() == 2) EXPECT_NEAR(e["material_depth_m"].get<double>(), 0.02, 0.005);
+    }
+  }
+  EXPECT_EQ(punctured, (std::vector<std::string>{"gelatin 25 kPa", "gelatin 90 kPa"}));
+  // the tissue pushes back on the needle while it goes in (cutting and friction)
+  const auto& last = j["base_force"].back()["force_n"];
+  EXPECT_GT(last[2].get<double>(), 0.5);
+  EXPECT_EQ(j["base_force"].size(), j["tip_trajectory"].size());
 }
 
 // A 50 mm column (nu = 0, fixed at its base) settling under its own weight: the probes follow

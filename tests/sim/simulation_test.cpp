@@ -70,8 +70,15 @@ TEST(BuildModel, LayerWithoutElementsIsAnError) {
   EXPECT_NE(b.errors[0].find("layer 2 has no elements"), std::string::npos) << b.errors[0];
 }
 
-TEST(Simulation, StepAdvancesTimeAndCarriesTheNeedle) {
-  ModelBuild b = build_model(small_params());
+// With the interaction disabled the needle is a kinematic rigid shaft; with it (the default) an
+// elastic beam that sags under its weight by micrometres and follows its base within 0.1 mm.
+class StepCarriesTheNeedle : public ::testing::TestWithParam<bool> {};
+
+TEST_P(StepCarriesTheNeedle, AndAdvancesTime) {
+  ModelParams params = small_params();
+  params.interaction.enabled = GetParam();
+  const double tol_tip = GetParam() ? 1e-4 : 1e-12, tol_spacing = GetParam() ? 1e-5 : 1e-6;
+  ModelBuild b = build_model(params);
   ASSERT_TRUE(b.model);
   const Pose base0 = pose_from_z_axis(Eigen::Vector3d(0, 0, 0.11), -Eigen::Vector3d::UnitZ());
   Simulation s(std::move(*b.model), base0);
@@ -85,11 +92,11 @@ TEST(Simulation, StepAdvancesTimeAndCarriesTheNeedle) {
   s.fill_snapshot(snap);
   EXPECT_EQ(snap.step, 3);
   EXPECT_NEAR(snap.time, 3 * s.model().solver.time_step, 1e-15);
-  EXPECT_NEAR((snap.needle_tip - Eigen::Vector3d(0.001, 0, 0.0)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((snap.needle_tip - Eigen::Vector3d(0.001, 0, 0.0)).norm(), 0.0, tol_tip);
   ASSERT_EQ(snap.needle.size(), 11u);
   // straight, evenly spaced shaft
   for (size_t i = 1; i < snap.needle.size(); ++i) {
-    EXPECT_NEAR((snap.needle[i] - snap.needle[i - 1]).norm(), 0.01, 1e-6);
+    EXPECT_NEAR((snap.needle[i] - snap.needle[i - 1]).norm(), 0.01, tol_spacing);
   }
   ASSERT_TRUE(snap.topology);
   EXPECT_EQ(snap.topology->boundary_triangles, static_cast<int>(s.model().surface.size()));
@@ -105,6 +112,8 @@ TEST(Simulation, StepAdvancesTimeAndCarriesTheNeedle) {
   EXPECT_EQ(snap.step, 0);
   EXPECT_NEAR(snap.needle_tip.z(), 0.01, 1e-12);
 }
+INSTANTIATE_TEST_SUITE_P(Simulation, StepCarriesTheNeedle, ::testing::Values(false, true),
+                         [](const auto& info) { return info.param ? "Elastic" : "Kinematic"; });
 
 }  // namespace
 }  // namespace acus::sim
