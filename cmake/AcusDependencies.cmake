@@ -70,3 +70,5 @@ pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
+# zlib: its crc32 is the independent reference for devices/crc32 in the tests.
+find_package(ZLIB REQUIRED)

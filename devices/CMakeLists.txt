@@ -1,5 +1,18 @@
-# devices: simulated hardware that samples the world like real devices do. Depends on sim.
+# devices: simulated hardware that samples the world like real devices do. Depends on sim
+# (sim/core/pose.h for the teleoperation code; snapshots for the sensors).
 add_library(acus_devices
   em_tracker.cpp
+  crc32.cpp
+  teleop_packet.cpp
+  teleop_safety.cpp
+  haptic_master.cpp
+  joint_servo.cpp
+  needle_driver.cpp
+  datagram_transport.cpp
+  udp_transport.cpp
+  timing_histogram.cpp
+  device_loop.cpp
+  teleop_master.cpp
+  teleop_slave.cpp
 )
-target_link_libraries(acus_devices PUBLIC acus_sim)
+target_link_libraries(acus_devices PUBLIC acus_sim Threads::Threads)

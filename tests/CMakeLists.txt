@@ -17,7 +17,12 @@ acus_test(sim_tests
           sim/mesh_io_test.cpp sim/timoshenko_beam_test.cpp
           sim/constraint_solver_test.cpp
   LIBS acus_sim)
-acus_test(devices_tests SOURCES devices/em_tracker_test.cpp LIBS acus_devices)
+acus_test(devices_tests
+  SOURCES devices/em_tracker_test.cpp devices/crc32_test.cpp devices/teleop_packet_test.cpp
+          devices/haptic_master_test.cpp devices/needle_driver_test.cpp
+          devices/teleop_safety_test.cpp devices/device_loop_test.cpp
+          devices/udp_transport_test.cpp
+  LIBS acus_devices ZLIB::ZLIB)
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp

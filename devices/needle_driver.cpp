@@ -1,0 +1,68 @@
+#include "devices/needle_driver.h"
+
+#include <cmath>
+#include <numbers>
+
+namespace acus::devices {
+
+NeedleDriver::NeedleDriver(const NeedleDriverParams& p)
+    : joints_{JointServo(p.insertion), JointServo(p.rotation)} {}
+
+std::string NeedleDriver::joint_name(int i) const {
+  return joints_[static_cast<size_t>(i)].params().name;
+}
+
+bool NeedleDriver::command(const Pose& tool_target) {
+  if (status_.faulted || status_.estopped) return false;
+  const Eigen::Quaterniond q(tool_target.linear());
+  // twist about z of the swing-twist decomposition, unwrapped next to the last target
+  const double twist = 2.0 * std::atan2(q.z(), q.w());
+  const double last = joints_[1].target();
+  const double d = std::remainder(twist - last, 2.0 * std::numbers::pi);
+  const bool c0 = joints_[0].set_target(tool_target.translation().z());
+  const bool c1 = joints_[1].set_target(last + d);
+  status_.clamped = c0 || c1;
+  return status_.clamped;
+}
+
+void NeedleDriver::hold() {
+  for (auto& j : joints_) j.hold();
+}
+
+void NeedleDriver::emergency_stop() {
+  for (auto& j : joints_) j.brake();
+  status_.estopped = true;
+}
+
+void NeedleDriver::reset() {
+  for (auto& j : joints_) j.reset();
+  status_ = {};
+}
+
+void NeedleDriver::step(double dt) {
+  status_.speed_limited = false;
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    auto& j = joints_[i];
+    j.step(dt);
+    status_.speed_limited = status_.speed_limited || j.flags().speed_limited;
+    if (j.flags().following_fault && !status_.faulted) {
+      status_.faulted = true;
+      status_.fault_joint = static_cast<int>(i);
+      status_.fault = "following error beyond tolerance on joint '" + j.params().name + "'";
+      for (auto& other : joints_) other.brake();  // no motion on any joint after a fault
+    }
+  }
+}
+
+Pose NeedleDriver::tool_pose() const {
+  Pose p = Pose::Identity();
+  p.translation() = Eigen::Vector3d(0.0, 0.0, joints_[0].position());
+  p.linear() = Eigen::AngleAxisd(joints_[1].position(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return p;
+}
+
+Eigen::VectorXd NeedleDriver::joint_positions() const {
+  return Eigen::Vector2d(joints_[0].position(), joints_[1].position());
+}
+
+}  // namespace acus::devices
