@@ -15,6 +15,7 @@ add_library(acus_app_core
   frame.cpp
   commands.cpp
   sim_runner.cpp
+  teleop_commands.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

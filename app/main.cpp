@@ -7,6 +7,7 @@
 #include <string>
 
 #include "app/commands.h"
+#include "app/teleop_commands.h"
 
 namespace {
 
@@ -85,6 +86,29 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--width", bench.width, "Frame width [px]")->check(CLI::Range(64, 8192));
   bench_cmd->add_option("--height", bench.height, "Frame height [px]")->check(CLI::Range(64, 8192));
 
+  // teleoperation ends (app/teleop_commands.h)
+  auto add_link_options = [](CLI::App* c, TeleopRunOptions& r) {
+    c->add_option("--seconds", r.seconds, "Run time [s]")->check(CLI::Range(0.1, 3600.0));
+    c->add_option("--latency", r.latency_ms, "Injected latency of sent packets [ms]")->check(CLI::Range(0.0, 1000.0));
+    c->add_option("--jitter", r.jitter_ms, "Injected jitter of sent packets [ms]")->check(CLI::Range(0.0, 1000.0));
+    c->add_option("--loss", r.loss, "Injected loss probability of sent packets")->check(CLI::Range(0.0, 1.0));
+    c->add_option("--seed", r.seed, "Seed of the impairments and the operator's tremor");
+    c->add_flag("!--no-realtime", r.realtime, "Do not ask for SCHED_FIFO");
+  };
+  MasterOptions master;
+  auto* master_cmd = cli.add_subcommand(
+      "master", "Teleoperation master: the scripted operator on a simulated haptic master");
+  master_cmd->add_option("--connect", master.connect, "Slave address HOST:PORT")->required();
+  master_cmd->add_option("--mode", master.mode, "Command mode: absolute or increment");
+  master_cmd->add_option("--travel", master.travel_mm, "Scripted insertion stroke at the master [mm]")
+      ->check(CLI::Range(0.0, 65.0));
+  add_link_options(master_cmd, master.run);
+  SlaveOptions slave;
+  auto* slave_cmd = cli.add_subcommand("slave", "Teleoperation slave: the simulated needle driver");
+  slave_cmd->add_option("--listen", slave.listen, "Address to listen on HOST:PORT")->capture_default_str();
+  slave_cmd->add_option("--scale", slave.scale, "Motion scaling master -> slave")->check(CLI::Range(0.01, 10.0));
+  add_link_options(slave_cmd, slave.run);
+
   try {
     cli.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -102,5 +126,7 @@ int main(int argc, char** argv) {
   if (*shot_cmd) return cmd_screenshot(shot);
   if (*bench_cmd) return cmd_bench(bench);
   if (*mesh_cmd) return cmd_mesh(mesh);
+  if (*master_cmd) return cmd_master(master);
+  if (*slave_cmd) return cmd_slave(slave);
   return cmd_gui(gui_scenario);
 }

@@ -133,11 +133,12 @@ MasterSample ScriptedOperator::read(double now) {
   started_ = true;
   last_time_ = now;
   // the hand moves towards the delayed path at no more than the voluntary speed
-  const Eigen::Vector3d goal = path_position(now - op_.reaction_delay);
+  const double t = now - op_.start_time;  // path time
+  const Eigen::Vector3d goal = path_position(t - op_.reaction_delay);
   const Eigen::Vector3d step = goal - hand_;
   const double reach = op_.max_speed * dt;
   hand_ += step.norm() > reach ? Eigen::Vector3d(step.normalized() * reach) : step;
-  const double roll_step = path_roll(now - op_.reaction_delay) - roll_;
+  const double roll_step = path_roll(t - op_.reaction_delay) - roll_;
   roll_ += std::clamp(roll_step, -op_.max_roll_rate * dt, op_.max_roll_rate * dt);
 
   Eigen::Vector3d tremor;
@@ -151,7 +152,7 @@ MasterSample ScriptedOperator::read(double now) {
   MasterSample s;
   s.time = now;
   s.pose = clamp_to_workspace(pose, params_);
-  s.buttons = path_buttons(now);
+  s.buttons = path_buttons(t);
   return s;
 }
 

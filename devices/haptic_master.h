@@ -111,6 +111,7 @@ struct OperatorWaypoint {
 /// Scripted operator settings.
 struct ScriptedOperatorParams {
   std::vector<OperatorWaypoint> path;  // by increasing time; positions linearly interpolated
+  double start_time = 0.0;             // clock reading at which the path's time 0 is [s]
   double reaction_delay = 0.15;        // the hand follows the path this much later [s]
   double max_speed = 0.10;             // voluntary speed limit [m/s]
   double max_roll_rate = 3.0;          // voluntary roll rate limit [rad/s]

@@ -26,6 +26,7 @@ acus_test(devices_tests
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
+          app/teleop_cli_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json)
 add_dependencies(app_tests acus)
 
