@@ -31,3 +31,4 @@ acus_test(app_tests
 add_dependencies(app_tests acus)
 
 add_subdirectory(bench)
+add_subdirectory(fuzz)

@@ -13,3 +13,9 @@ target_compile_definitions(acus_tissue_profile PRIVATE ACUS_SOURCE_DIR="${PROJEC
 # Tests of the tissue solver's fast paths (closed-form co-rotated stiffness, matrix-free
 # product, Newton rotation extraction, the shared element pass); part of ctest.
 acus_test(tissue_fast_path_tests SOURCES tissue_fast_path_test.cpp LIBS acus_sim)
+
+# Teleoperation over loopback UDP: master read → slave command applied, round trip, and the
+# 1 kHz device loop's period (not part of ctest: run build/tests/bench/acus_teleop_bench).
+add_executable(acus_teleop_bench teleop_bench.cpp)
+target_link_libraries(acus_teleop_bench PRIVATE acus_devices benchmark::benchmark
+                      benchmark::benchmark_main)

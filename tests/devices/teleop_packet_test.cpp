@@ -4,6 +4,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <iterator>
+#include <string>
 #include <limits>
 #include <vector>
 
@@ -214,6 +217,40 @@ TEST(TeleopPacket, WireTimeConversion) {
   EXPECT_EQ(to_wire_time(-1.0), 0ull);
   EXPECT_EQ(to_wire_time(std::numeric_limits<double>::quiet_NaN()), 0ull);
   EXPECT_DOUBLE_EQ(from_wire_time(2500000000ull), 2.5);
+}
+
+}  // namespace
+}  // namespace acus::devices
+
+namespace acus::devices {
+namespace {
+
+std::vector<uint8_t> read_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+
+TEST(TeleopPacket, DecodesPacketsBuiltIndependentlyFromTheLayoutTable) {
+  // written by tests/fuzz/make_corpus.py with Python's struct and zlib.crc32
+  Packet p;
+  const auto c = read_file(std::string(ACUS_SOURCE_DIR) + "/tests/fuzz/corpus/command.bin");
+  ASSERT_EQ(c.size(), kCommandPacketSize);
+  ASSERT_EQ(decode_packet(c, p), DropReason::kNone);
+  EXPECT_EQ(p.header.sequence, 1u);
+  EXPECT_EQ(p.header.send_time_ns, 1000000u);
+  EXPECT_EQ(p.command.mode, CommandMode::kAbsolute);
+  EXPECT_EQ(p.command.buttons, kButtonPedal);
+  EXPECT_EQ(p.command.position, Eigen::Vector3d(0, 0, 0.01));
+  EXPECT_NEAR(Eigen::AngleAxisd(p.command.orientation).angle(), 0.2, 1e-12);
+  EXPECT_EQ(p.command.grasp, 0.005);
+  const auto f = read_file(std::string(ACUS_SOURCE_DIR) + "/tests/fuzz/corpus/feedback.bin");
+  ASSERT_EQ(decode_packet(f, p), DropReason::kNone);
+  EXPECT_EQ(p.header.echo_time_ns, 1000000u);
+  EXPECT_EQ(p.feedback.state, SafetyState::kEngaged);
+  EXPECT_EQ(p.feedback.fault_joint, 0xFF);
+  EXPECT_EQ(p.feedback.flags, kFlagClamped);
+  EXPECT_EQ(p.feedback.force, Eigen::Vector3d(0, 0, 1.5));
+  EXPECT_EQ(p.feedback.tool_position, Eigen::Vector3d(0, 0, 0.02));
 }
 
 }  // namespace
