@@ -19,3 +19,9 @@ acus_test(tissue_fast_path_tests SOURCES tissue_fast_path_test.cpp LIBS acus_sim
 add_executable(acus_collision_bench collision_bench.cpp)
 target_link_libraries(acus_collision_bench PRIVATE acus_sim benchmark::benchmark
                       benchmark::benchmark_main)
+
+# Teleoperation over loopback UDP: master read → slave command applied, round trip, and the
+# 1 kHz device loop's period (not part of ctest: run build/tests/bench/acus_teleop_bench).
+add_executable(acus_teleop_bench teleop_bench.cpp)
+target_link_libraries(acus_teleop_bench PRIVATE acus_devices benchmark::benchmark
+                      benchmark::benchmark_main)
