@@ -143,7 +143,9 @@ TEST_F(Cli, WholeProcedureReachesTheTargetDepth) {
   for (const auto& e : j["events"]) {
     if (e["kind"] == "puncture") {
       punctured.push_back(e["layer"].get<std::string>());
-      if (punctured.size() == 2) EXPECT_NEAR(e["material_depth_m"].get<double>(), 0.02, 0.005);
+      if (punctured.size() == 2) {
+        EXPECT_NEAR(e["material_depth_m"].get<double>(), 0.02, 0.005);
+      }
     }
   }
   EXPECT_EQ(punctured, (std::vector<std::string>{"gelatin 25 kPa", "gelatin 90 kPa"}));

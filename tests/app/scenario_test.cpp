@@ -363,7 +363,7 @@ INSTANTIATE_TEST_SUITE_P(
         // unknown keys, top level and nested
         BadCase{"UnknownTopLevelTable", kBase + "[neddle]\nbeams = 3\n",
                 "x.toml:9: unknown key 'neddle' (expected one of: scenario, simulation, phantom, "
-                "needle, procedure, targets, probes, devices)"},
+                "needle, interaction, procedure, targets, probes, devices, bench)"},
         BadCase{
             "UnknownPhantomKey", "[scenario]\nname = \"x\"\n[phantom]\nsise_mm = [60, 60, 50]\n",
             "x.toml:4: unknown key 'phantom.sise_mm' (expected one of: size_mm, mesh, mesh_unit, "
@@ -380,7 +380,7 @@ INSTANTIATE_TEST_SUITE_P(
             "x.toml:10: unknown key 'needle.zz' (expected one of: catalogue, catalogue_file, name, "
             "length_mm, "
             "outer_diameter_mm, inner_diameter_mm, young_modulus_gpa, shear_modulus_gpa, "
-            "bevel_angle_deg, beams)"},
+            "bevel_angle_deg, beams, constraint_distance_mm)"},
         // out of range
         BadCase{"NegativeModulus",
                 kPhantomHead + "size_mm = [1, 1, 2]\n[[phantom.layers]]\nname = \"a\"\n"
