@@ -12,6 +12,7 @@ add_library(acus_app_core
   session.cpp
   gl_context.cpp
   ui.cpp
+  overlays.cpp
   frame.cpp
   commands.cpp
   sim_runner.cpp

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -17,7 +18,9 @@
 #include "app/gl_context.h"
 #include "app/imgui_gl3_backend.h"
 #include "app/sim_runner.h"
+#include "app/overlays.h"
 #include "app/ui.h"
+#include "render/colormap.h"
 #include "render/gl_api.h"
 
 namespace acus::app {
@@ -66,33 +69,54 @@ std::unique_ptr<render::Renderer> make_renderer(render::GetProcFn get_proc, std:
   return render::Renderer::create(error);
 }
 
-// Frames the tissue box in the part of the view right of the panel column.
-void frame_view(const sim::Snapshot& snapshot, float display_width, float display_height,
-                render::OrbitCamera& camera) {
-  camera.shift_x = std::min(panel_column_width() / std::max(display_width, 1.0f), 0.6f);
-  camera.frame_box(snapshot.box_min, snapshot.box_max,
-                   display_width / std::max(display_height, 1.0f));
+// The view of one frame loop: camera, drawing options and the panel layout memory.
+struct ViewState {
+  render::OrbitCamera camera;
+  render::DrawOptions options;
+  PanelLayout layout;
+};
+
+// Builds one whole-UI frame (ImGui panels, controls, labels, colour bar) for a display of
+// `width` x `height`; ImGui::Render() is called, drawing is left to draw_frame().
+ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::Marker>& markers,
+                            std::vector<render::PathOverlay>& paths) {
+  const ImVec2 display = ImGui::GetIO().DisplaySize;
+  const UiLayout layout = compute_layout(display.x, display.y);
+  fit_camera_to_layout(layout, v.camera);
+  if (v.options.von_mises_auto) {
+    v.options.von_mises_max = render::auto_stress_range(f.snapshot->node_von_mises);
+  }
+  const ControlRequests r = draw_controls(f, v.options);
+  draw_panels(f, v.options, v.layout);
+  markers = session_markers(*f.scenario, *f.status, *f.snapshot);
+  paths = session_paths(*f.scenario, *f.status);
+  draw_marker_labels(markers, v.camera);
+  draw_colorbar(layout, v.options);
+  ImGui::Render();
+  return r;
+}
+
+// Draws the 3D view and the ImGui draw data of the frame just built.
+void draw_frame(render::Renderer& renderer, const sim::Snapshot& snapshot, const ViewState& v,
+                const std::vector<render::Marker>& markers,
+                const std::vector<render::PathOverlay>& paths, int width, int height) {
+  renderer.draw(snapshot, v.camera, markers, paths, v.options, width, height);
+  imgui_gl3_render(ImGui::GetDrawData());
+}
+
+UiFrame frame_of(const Session& session) {
+  UiFrame f;
+  f.status = &session.status();
+  f.snapshot = &session.snapshot();
+  f.scenario = &session.scenario();
+  return f;
 }
 
 }  // namespace
 
-std::vector<render::Marker> session_markers(const Scenario& sc, const sim::Snapshot& s) {
-  std::vector<render::Marker> markers;
-  auto add = [&](const Eigen::Vector3d& p, const Eigen::Vector3f& color, float radius,
-                 const std::string& label) {
-    markers.push_back({p.cast<float>(), color, radius, label});
-  };
-  add(sc.procedure.entry_point, {0.25f, 0.85f, 0.40f}, 0.0012f, "E");
-  for (const auto& t : sc.targets) {
-    add(t.position, {0.95f, 0.25f, 0.70f}, 0.0015f, t.name.empty() ? "T" : t.name);
-  }
-  add(s.needle_tip, {1.0f, 0.85f, 0.20f}, 0.0008f, "N");
-  add(s.needle_base.translation(), {0.35f, 0.60f, 1.0f}, 0.0020f, "B");
-  return markers;
-}
-
 int write_screenshot(Session& session, int width, int height, const std::string& png_path,
-                     std::string* error) {
+                     std::string* error, const render::DrawOptions* options,
+                     const render::OrbitCamera* camera) {
   auto context = OffscreenContext::create(width, height, error);
   if (!context) return 1;
   auto renderer = make_renderer(&OffscreenContext::get_proc, error);
@@ -106,24 +130,25 @@ int write_screenshot(Session& session, int width, int height, const std::string&
   io.DisplaySize = ImVec2(static_cast<float>(width), static_cast<float>(height));
   io.DeltaTime = 1.0f / 60.0f;
 
-  const sim::Snapshot& snapshot = session.snapshot();
-  render::OrbitCamera camera;
-  frame_view(snapshot, io.DisplaySize.x, io.DisplaySize.y, camera);
-  const render::DrawOptions options;
-  const std::vector<render::Marker> markers = session_markers(session.scenario(), snapshot);
-
+  ViewState v;
+  if (options) v.options = *options;
+  if (camera) {
+    v.camera = *camera;
+  } else {
+    frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), session.snapshot(),
+                 v.camera);
+  }
+  const UiFrame f = frame_of(session);
+  std::vector<render::Marker> markers;
+  std::vector<render::PathOverlay> paths;
   // ImGui sizes tables and auto-fitted content over the first frames: draw a few, keep the last
   constexpr int kFrames = 3;
-  PanelLayout layout;
   for (int frame = 0; frame < kFrames; ++frame) {
     imgui_gl3_new_frame();
     ImGui::NewFrame();
-    draw_panels(session.status(), snapshot, options, layout);
-    draw_marker_labels(markers, camera);
-    ImGui::Render();
+    build_frame(f, v, markers, paths);
     if (frame + 1 < kFrames) continue;
-    renderer->draw(snapshot, camera, markers, options, width, height);
-    imgui_gl3_render(ImGui::GetDrawData());
+    draw_frame(*renderer, session.snapshot(), v, markers, paths, width, height);
   }
 
   std::vector<uint8_t> rgba = context->read_rgba();
@@ -156,22 +181,18 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
   ImGuiIO& io = ImGui::GetIO();
   io.DisplaySize = ImVec2(static_cast<float>(width), static_cast<float>(height));
   io.DeltaTime = 1.0f / 60.0f;
-  const sim::Snapshot& snapshot = session.snapshot();
-  render::OrbitCamera camera;
-  frame_view(snapshot, io.DisplaySize.x, io.DisplaySize.y, camera);
-  const render::DrawOptions options;
-  const std::vector<render::Marker> markers = session_markers(session.scenario(), snapshot);
-  PanelLayout layout;
+  ViewState v;
+  frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), session.snapshot(), v.camera);
+  const UiFrame f = frame_of(session);
+  std::vector<render::Marker> markers;
+  std::vector<render::PathOverlay> paths;
   using Clock = std::chrono::steady_clock;
   for (int frame = 0; frame < frames; ++frame) {
     const auto t0 = Clock::now();
     imgui_gl3_new_frame();
     ImGui::NewFrame();
-    draw_panels(session.status(), snapshot, options, layout);
-    draw_marker_labels(markers, camera);
-    ImGui::Render();
-    renderer->draw(snapshot, camera, markers, options, width, height);
-    imgui_gl3_render(ImGui::GetDrawData());
+    build_frame(f, v, markers, paths);
+    draw_frame(*renderer, session.snapshot(), v, markers, paths, width, height);
     render::gl::Finish();
     if (seconds) seconds->push_back(std::chrono::duration<double>(Clock::now() - t0).count());
   }
@@ -196,10 +217,7 @@ int run_gui(Session& session, std::string* error) {
     return 1;
   }
   ImGuiIO& io = ImGui::GetIO();
-
-  render::OrbitCamera camera;
-  render::DrawOptions options;
-  PanelLayout layout;
+  ViewState v;
   bool framed = false;
   // a software rasteriser (llvmpipe under a virtual display) pays 3-4x for multisampling: start
   // without it there and keep the UI responsive (the Controls panel turns it back on)
@@ -207,62 +225,90 @@ int run_gui(Session& session, std::string* error) {
   const std::string renderer_name = gl_renderer ? gl_renderer : "";
   if (renderer_name.find("llvmpipe") != std::string::npos ||
       renderer_name.find("softpipe") != std::string::npos) {
-    options.samples = 0;
+    v.options.samples = 0;
   }
 
   // the simulation runs on its own thread; this loop draws the newest published state
   const Scenario& scenario = session.scenario();  // immutable while the session exists
   SimulationRunner runner(session, /*running=*/true);
+  ManualSpeeds speeds;
+  speeds.insertion = scenario.procedure.insertion_speed;
+  std::vector<render::Marker> markers;
+  std::vector<render::PathOverlay> paths;
   while (!window->should_close()) {
     window->poll();
     runner.update();
     const Published& pub = runner.latest();
     const sim::Snapshot& snapshot = pub.snapshot;
-    bool running = pub.running;
+    UiFrame f;
+    f.status = &pub.status;
+    f.snapshot = &snapshot;
+    f.scenario = &scenario;
+    f.running = pub.running;
+    f.real_time_factor = pub.real_time_factor;
 
     imgui_gl3_new_frame();
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
+    const UiLayout layout = compute_layout(io.DisplaySize.x, io.DisplaySize.y);
     if (!framed && io.DisplaySize.x > 0.0f && io.DisplaySize.y > 0.0f) {
-      frame_view(snapshot, io.DisplaySize.x, io.DisplaySize.y, camera);
+      frame_tissue(layout, snapshot, v.camera);
       framed = true;
     }
-
-    const ControlRequests req = draw_controls(running, pub.real_time_factor, options);
-    draw_panels(pub.status, snapshot, options, layout);
-
     // camera: mouse and keys belong to the 3D view when ImGui does not want them
     if (!io.WantCaptureMouse) {
       const ImVec2 d = io.MouseDelta;
-      if (io.MouseDown[0]) camera.orbit(-0.008f * d.x, 0.008f * d.y);
+      if (io.MouseDown[0]) v.camera.orbit(-0.008f * d.x, 0.008f * d.y);
       if (io.MouseDown[1] || io.MouseDown[2]) {
-        camera.pan(d.x, d.y, static_cast<int>(io.DisplaySize.y));
+        v.camera.pan(d.x, d.y, static_cast<int>(io.DisplaySize.y));
       }
-      if (io.MouseWheel != 0.0f) camera.zoom(std::pow(0.88f, io.MouseWheel));
+      if (io.MouseWheel != 0.0f) v.camera.zoom(std::pow(0.88f, io.MouseWheel));
     }
+    const ControlRequests req = build_frame(f, v, markers, paths);
+
     bool toggle = req.toggle_running;
     bool reframe = req.frame_view;
+    std::optional<render::CameraPreset> preset = req.preset;
     if (!io.WantCaptureKeyboard) {
       toggle = toggle || ImGui::IsKeyPressed(GLFW_KEY_SPACE, false);
       reframe = reframe || ImGui::IsKeyPressed(GLFW_KEY_F, false);
+      const render::CameraPreset keys[] = {render::CameraPreset::Front, render::CameraPreset::Side,
+                                           render::CameraPreset::Top, render::CameraPreset::Needle,
+                                           render::CameraPreset::Oblique};
+      for (int k = 0; k < 5; ++k) {
+        if (ImGui::IsKeyPressed(GLFW_KEY_1 + k, false)) preset = keys[k];
+      }
+      // manual mode: held keys move the base by speed x frame time
+      ManualKeys mk;
+      mk.insert = ImGui::IsKeyDown(GLFW_KEY_W);
+      mk.retract = ImGui::IsKeyDown(GLFW_KEY_S);
+      mk.left = ImGui::IsKeyDown(GLFW_KEY_LEFT);
+      mk.right = ImGui::IsKeyDown(GLFW_KEY_RIGHT);
+      mk.forward = ImGui::IsKeyDown(GLFW_KEY_UP);
+      mk.back = ImGui::IsKeyDown(GLFW_KEY_DOWN);
+      mk.rotate_ccw = ImGui::IsKeyDown(GLFW_KEY_Q);
+      mk.rotate_cw = ImGui::IsKeyDown(GLFW_KEY_E);
+      const Eigen::Vector3d axis = snapshot.needle_base.linear().col(2);
+      if (auto jog = manual_jog(mk, io.DeltaTime, axis, speeds)) runner.post(*jog);
     }
     if (toggle) runner.post(RunnerCommand::Toggle);
-    if (req.step && !running) runner.post(RunnerCommand::Step);
+    if (req.step && !pub.running) runner.post(RunnerCommand::Step);
     if (req.reset) runner.post(RunnerCommand::Reset);
-    if (reframe) frame_view(snapshot, io.DisplaySize.x, io.DisplaySize.y, camera);
-    // keep the tissue centred in the free area when the window is resized
-    camera.shift_x = std::min(panel_column_width() / std::max(io.DisplaySize.x, 1.0f), 0.6f);
-
-    const std::vector<render::Marker> markers = session_markers(scenario, snapshot);
-    draw_marker_labels(markers, camera);
-    ImGui::Render();
+    if (req.mode) {
+      runner.post(*req.mode == DriveMode::Manual ? RunnerCommand::Manual
+                                                 : RunnerCommand::Scripted);
+    }
+    if (preset) {
+      render::apply_preset(v.camera, *preset, snapshot.needle_base.linear().col(2).cast<float>());
+      reframe = true;
+    }
+    if (reframe) frame_tissue(layout, snapshot, v.camera);
 
     int fb_width = 0, fb_height = 0;
     window->framebuffer_size(&fb_width, &fb_height);
     if (fb_width > 0 && fb_height > 0) {
       render::gl::BindFramebuffer(GL_FRAMEBUFFER, 0);
-      renderer->draw(snapshot, camera, markers, options, fb_width, fb_height);
-      imgui_gl3_render(ImGui::GetDrawData());
+      draw_frame(*renderer, snapshot, v, markers, paths, fb_width, fb_height);
     }
     window->swap();
   }

@@ -11,16 +11,13 @@
 
 namespace acus::app {
 
-/// The session's fiducials as markers: entry point E, each target (named as in the scenario),
-/// needle tip N and needle base B.
-std::vector<render::Marker> session_markers(const Scenario& scenario,
-                                            const sim::Snapshot& snapshot);
-
-/// Draws one frame of the whole UI (3D view and panels) offscreen at width x height pixels and
-/// writes it to `png_path`; returns 0, or 1 with `error` set (no OSMesa context, missing GL
-/// functions, unwritable file).
+/// Draws one frame of the whole UI (3D view, panels, slice views) offscreen at width x height
+/// pixels and writes it to `png_path`; returns 0, or 1 with `error` set (no OSMesa context,
+/// missing GL functions, unwritable file). `options` and `camera` override the standard view
+/// (the camera's shifts are set from the layout; it is framed on the tissue unless given).
 int write_screenshot(Session& session, int width, int height, const std::string& png_path,
-                     std::string* error);
+                     std::string* error, const render::DrawOptions* options = nullptr,
+                     const render::OrbitCamera* camera = nullptr);
 
 /// Renders `frames` whole-UI frames (3D view and panels) of the session's current state into an
 /// offscreen width x height buffer and records the wall time of each, GPU work included
@@ -30,7 +27,9 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
 
 /// Opens the window and runs the session in real time on its own simulation thread
 /// (app/sim_runner.h) until the window is closed: left drag orbits, right or middle drag pans,
-/// the wheel zooms, Space starts/pauses, F frames the tissue. Returns 0 when closed, or 1 with `error` set when no window can be opened.
+/// the wheel zooms, Space starts/pauses, F frames the tissue, 1-5 pick the camera presets
+/// (front, side, top, along the needle, three-quarter), W/S/arrows/Q/E drive the needle base in
+/// manual mode. Returns 0 when closed, or 1 with `error` set when no window can be opened.
 int run_gui(Session& session, std::string* error);
 
 }  // namespace acus::app

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "guidance/straight_line.h"
+#include "sim/core/units.h"
 
 namespace acus::app {
 
@@ -51,6 +53,7 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
 }
 
 Pose Session::commanded_base(double t) const {
+  if (status_.mode == DriveMode::Manual) return manual_base_;
   // scripted insertion: the tip starts `standoff` above the entry point and advances at
   // constant speed along the axis until it is `insertion_depth` beyond the entry point
   const ProcedureParams& p = scenario_.procedure;
@@ -77,8 +80,29 @@ void Session::run_until(double seconds) {
   while (sim_->state().time + 0.5 * h < seconds && !sim_->paused()) step();
 }
 
+void Session::set_mode(DriveMode mode) {
+  if (mode == status_.mode) return;
+  if (mode == DriveMode::Manual) manual_base_ = snapshot_.needle_base;
+  status_.mode = mode;
+  status_.log.push_back(mode == DriveMode::Manual ? "manual mode: the keyboard drives the needle"
+                                                  : "scripted insertion");
+}
+
+void Session::jog(const Eigen::Vector3d& translation, double rotation) {
+  set_mode(DriveMode::Manual);
+  manual_base_.translation() += translation;
+  manual_base_.linear() =
+      manual_base_.linear() * Eigen::AngleAxisd(rotation, Eigen::Vector3d::UnitZ()).matrix();
+}
+
 void Session::reset() {
   sim_->reset();
+  manual_base_ = sim_->state().needle_base;
+  status_.tip_trail.clear();
+  status_.tip_history.clear();
+  status_.forces.clear();
+  events_logged_ = 0;
+  next_history_depth_ = 0.0;
   tracker_ = std::make_unique<devices::EmTracker>(scenario_.em_tracker);
   assistant_ = std::make_unique<guidance::StraightLineAssistant>();
   last_tip_.reset();
@@ -105,6 +129,47 @@ void Session::publish() {
   status_.insertion_depth = std::max(0.0, (snapshot_.needle_tip - p.entry_point).dot(dir));
   status_.target_depth = (m.target - p.entry_point).dot(dir);
   status_.last_step_seconds = snapshot_.step_seconds;
+
+  // histories for the plots and overlays, thinned by halves when full
+  auto thin = [](auto& v) {
+    if (v.size() < SessionStatus::kMaxSamples) return;
+    size_t j = 0;
+    for (size_t i = 0; i < v.size(); i += 2) v[j++] = v[i];
+    v.resize(j);
+  };
+  const Eigen::Vector3d& tip = snapshot_.needle_tip;
+  if (status_.tip_trail.empty() || (tip - status_.tip_trail.back()).norm() >= 0.5 * units::kMm) {
+    thin(status_.tip_trail);
+    status_.tip_trail.push_back(tip);
+  }
+  const Eigen::Vector3d axis = snapshot_.needle_base.linear().col(2);
+  ForceSample f;
+  f.time = snapshot_.time;
+  f.depth = status_.insertion_depth;
+  f.axial = -snapshot_.base_force.dot(axis);
+  f.lateral = (snapshot_.base_force - snapshot_.base_force.dot(axis) * axis).norm();
+  if (status_.forces.empty() || status_.forces.back().time < f.time) {
+    thin(status_.forces);
+    status_.forces.push_back(f);
+  }
+  // N_i fiducials: every 10 mm of depth and at each puncture
+  constexpr double kHistoryStep = 10.0 * units::kMm;
+  if (next_history_depth_ <= 0.0) next_history_depth_ = kHistoryStep;
+  bool mark = status_.insertion_depth >= next_history_depth_;
+  if (mark) {
+    next_history_depth_ = (std::floor(status_.insertion_depth / kHistoryStep) + 1.0) * kHistoryStep;
+  }
+  // new events go to the log (the snapshot keeps every event since the start)
+  for (; events_logged_ < snapshot_.events.size(); ++events_logged_) {
+    const sim::SimEvent& e = snapshot_.events[events_logged_];
+    char line[160];
+    std::snprintf(line, sizeof(line), "%.2f s: %s%s%s at %.1f mm", e.t_s, e.kind.c_str(),
+                  e.layer_name.empty() ? "" : " of ", e.layer_name.c_str(),
+                  units::to_mm(e.depth_m));
+    status_.log.push_back(line);
+    if (e.kind == "puncture") mark = true;
+  }
+  if (mark && status_.tip_history.size() < 64) status_.tip_history.push_back(tip);
   // keep the log bounded
   if (status_.log.size() > 200) status_.log.erase(status_.log.begin(), status_.log.end() - 200);
 }

@@ -15,6 +15,20 @@
 
 namespace acus::app {
 
+/// How the needle base is driven.
+enum class DriveMode {
+  Scripted,  // the scenario's procedure: insertion at constant speed (the demo)
+  Manual,    // the operator moves the base with the keyboard (app/ui.h, Controls)
+};
+
+/// One reading of the base force, for the Forces plots.
+struct ForceSample {
+  double time = 0.0;     // simulated time [s]
+  double depth = 0.0;    // insertion depth (tip beyond the entry point along the axis) [m]
+  double axial = 0.0;    // force opposing the insertion, -F . axis [N]
+  double lateral = 0.0;  // magnitude of the force across the axis [N]
+};
+
 /// Numbers the panels show, gathered after each step.
 struct SessionStatus {
   std::string scenario_name;
@@ -25,6 +39,12 @@ struct SessionStatus {
   guidance::Assistance assistance;   // from the tracked tip
   double last_step_seconds = 0.0;    // wall time of the last step [s]
   std::vector<std::string> log;      // warnings and notes (newest last)
+  DriveMode mode = DriveMode::Scripted;
+  std::vector<Eigen::Vector3d> tip_trail;    // tip positions every ~0.5 mm of motion [m]
+  std::vector<Eigen::Vector3d> tip_history;  // fiducials N_i: the tip at every 10 mm of
+                                             // insertion depth and at every puncture [m]
+  std::vector<ForceSample> forces;           // every step, thinned to at most kMaxSamples
+  static constexpr size_t kMaxSamples = 2000;  // bound on tip_trail and forces
 };
 
 /// A running scenario.
@@ -37,8 +57,14 @@ class Session {
   void step();
   /// Steps until the simulated time reaches `seconds` (from the start).
   void run_until(double seconds);
-  /// Back to t = 0.
+  /// Back to t = 0 (the drive mode stays; a manual base returns to the scripted start pose).
   void reset();
+  /// Switches how the base is driven; manual mode starts from the base pose of the last step.
+  void set_mode(DriveMode mode);
+  /// Manual mode: moves the commanded base by `translation` (world frame) [m] and rotates it
+  /// by `rotation` [rad] about its own axis (the needle axis), from the next step on. Switches
+  /// to manual mode first if needed.
+  void jog(const Eigen::Vector3d& translation, double rotation);
 
   const sim::Snapshot& snapshot() const { return snapshot_; }
   const SessionStatus& status() const { return status_; }
@@ -57,6 +83,9 @@ class Session {
   std::optional<devices::EmSample> last_tip_;
   sim::Snapshot snapshot_;
   SessionStatus status_;
+  Pose manual_base_ = Pose::Identity();  // commanded base in manual mode
+  size_t events_logged_ = 0;             // snapshot events already written to the log
+  double next_history_depth_ = 0.0;      // insertion depth of the next N_i fiducial [m]
 };
 
 }  // namespace acus::app

@@ -25,7 +25,15 @@ SimulationRunner::~SimulationRunner() {
 void SimulationRunner::post(RunnerCommand c) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back(c);
+    queue_.push_back({c, std::nullopt});
+  }
+  cv_.notify_all();
+}
+
+void SimulationRunner::post(const Jog& jog) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back({RunnerCommand::Manual, jog});
   }
   cv_.notify_all();
 }
@@ -48,7 +56,7 @@ void SimulationRunner::loop() {
   auto last = Clock::now();
   while (!stop_) {
     // commands, between steps
-    std::deque<RunnerCommand> commands;
+    std::deque<Queued> commands;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       if (queue_.empty() && (!running_ || session_.simulation().paused())) {
@@ -57,8 +65,12 @@ void SimulationRunner::loop() {
       commands.swap(queue_);
     }
     bool changed = false;
-    for (RunnerCommand c : commands) {
-      switch (c) {
+    for (const Queued& q : commands) {
+      if (q.jog) {
+        session_.jog(q.jog->translation, q.jog->rotation);  // takes effect at the next step;
+        continue;  // the real-time clock keeps running (jogs arrive every UI frame)
+      }
+      switch (q.command) {
         case RunnerCommand::Start: running_ = true; break;
         case RunnerCommand::Pause: running_ = false; break;
         case RunnerCommand::Toggle: running_ = !running_; break;
@@ -66,6 +78,8 @@ void SimulationRunner::loop() {
           if (!running_) session_.step();
           break;
         case RunnerCommand::Reset: session_.reset(); break;
+        case RunnerCommand::Manual: session_.set_mode(DriveMode::Manual); break;
+        case RunnerCommand::Scripted: session_.set_mode(DriveMode::Scripted); break;
       }
       changed = true;
     }

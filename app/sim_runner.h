@@ -10,6 +10,7 @@
 #include <condition_variable>
 #include <deque>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "app/session.h"
@@ -27,7 +28,13 @@ struct Published {
 };
 
 /// A command from the UI, applied between steps.
-enum class RunnerCommand { Start, Pause, Toggle, Step, Reset };
+enum class RunnerCommand { Start, Pause, Toggle, Step, Reset, Manual, Scripted };
+
+/// A manual move of the needle base (Session::jog), applied between steps.
+struct Jog {
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();  // world frame [m]
+  double rotation = 0.0;                                  // about the needle axis [rad]
+};
 
 /// Pacing of the simulation thread.
 enum class Pacing { RealTime, AsFastAsPossible };
@@ -44,6 +51,8 @@ class SimulationRunner {
 
   /// Queues a command (never blocks for longer than a queue push).
   void post(RunnerCommand c);
+  /// Queues a manual move of the base (switches the session to manual mode).
+  void post(const Jog& jog);
   /// Takes the newest published state if there is one; returns true when it changed. UI only.
   bool update() { return buffer_.update(); }
   /// The newest published state taken by update(). UI only.
@@ -58,7 +67,11 @@ class SimulationRunner {
   TripleBuffer<Published> buffer_;
   std::mutex mutex_;               // guards queue_ only
   std::condition_variable cv_;
-  std::deque<RunnerCommand> queue_;
+  struct Queued {
+    RunnerCommand command = RunnerCommand::Start;
+    std::optional<Jog> jog;  // set: a move instead of `command`
+  };
+  std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};
   bool running_;
   double real_time_factor_ = 0.0;

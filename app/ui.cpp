@@ -1,23 +1,69 @@
 #include "app/ui.h"
 
-#include <imgui.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
 
+#include "render/colormap.h"
+#include "render/section.h"
 #include "sim/core/units.h"
+
+// [SECTION] layout
+// [SECTION] helpers
+// [SECTION] left column: Procedure, Timing, Scene, Log
+// [SECTION] right column: Controls, Forces
+// [SECTION] slice views
+// [SECTION] 3D view overlays: labels, colour bar
+// [SECTION] manual mode
 
 namespace acus::app {
 
-namespace {
+// ---------------------------------------------------------------------------------------------
+// [SECTION] layout
 
-// layout of the left column [px]
-constexpr float kMargin = 10.0f;
-constexpr float kGap = 8.0f;
-constexpr float kPanelWidth = 300.0f;
-constexpr float kControlsWidth = 250.0f;
+UiLayout compute_layout(float width, float height) {
+  UiLayout l;
+  l.display = ImVec2(width, height);
+  // narrow windows: the columns shrink before the centre disappears
+  l.column = std::clamp(0.235f * width, 200.0f, 300.0f);
+  const float m = l.margin;
+  l.left_min = ImVec2(m, m);
+  l.left_max = ImVec2(m + l.column, height - m);
+  l.right_min = ImVec2(width - m - l.column, m);
+  l.right_max = ImVec2(width - m, height - m);
+  const float strip = std::clamp(0.36f * height, 200.0f, 320.0f);
+  l.strip_min = ImVec2(l.left_max.x + l.gap, height - m - strip);
+  l.strip_max = ImVec2(l.right_min.x - l.gap, height - m);
+  l.view_min = ImVec2(l.left_max.x + l.gap, 0.0f);
+  l.view_max = ImVec2(l.right_min.x - l.gap, l.strip_min.y - l.gap);
+  return l;
+}
+
+void fit_camera_to_layout(const UiLayout& l, render::OrbitCamera& camera) {
+  const float w = std::max(l.display.x, 1.0f);
+  const float h = std::max(l.display.y, 1.0f);
+  // NDC of the free area's centre (y up)
+  camera.shift_x = std::clamp((l.view_min.x + l.view_max.x) / w - 1.0f, -0.8f, 0.8f);
+  camera.shift_y = std::clamp(1.0f - (l.view_min.y + l.view_max.y) / h, -0.8f, 0.8f);
+}
+
+void frame_tissue(const UiLayout& l, const sim::Snapshot& s, render::OrbitCamera& camera) {
+  fit_camera_to_layout(l, camera);
+  const float w = std::max(l.display.x, 1.0f);
+  const float h = std::max(l.display.y, 1.0f);
+  // the free area's NDC half-sizes
+  const float free_w = (l.view_max.x - l.view_min.x) / w;
+  const float free_h = (l.view_max.y - l.view_min.y) / h;
+  Eigen::Vector3d lo = s.box_min, hi = s.box_max;
+  hi.z() += 0.15 * (hi.z() - lo.z());  // some needle above the surface
+  camera.frame_box(lo, hi, w / h, free_w, free_h);
+}
+
+// ---------------------------------------------------------------------------------------------
+// [SECTION] helpers
+
+namespace {
 
 // Height of a panel showing `lines` lines of text or table rows [px], from the style metrics.
 float panel_height(float lines) {
@@ -31,7 +77,7 @@ ImU32 to_imgui(const Eigen::Vector3f& c, float alpha = 1.0f) {
 }
 
 // Places the next window at (x, y) with the given size, the first time it appears or always.
-void place(float x, float y, float w, float h, ImGuiCond cond = ImGuiCond_FirstUseEver) {
+void place(float x, float y, float w, float h, ImGuiCond cond) {
   ImGui::SetNextWindowPos(ImVec2(x, y), cond);
   ImGui::SetNextWindowSize(ImVec2(w, h), cond);
 }
@@ -46,106 +92,142 @@ void row(const char* label, const char* format, Args... args) {
   ImGui::Text(format, args...);
 }
 
-void row_missing(const char* label) {
+void row_missing(const char* label, const char* why) {
   ImGui::TableNextRow();
   ImGui::TableNextColumn();
   ImGui::TextUnformatted(label);
   ImGui::TableNextColumn();
-  ImGui::TextDisabled("no tip reading yet");
+  ImGui::TextDisabled("%s", why);
 }
 
-void procedure_panel(const SessionStatus& status) {
+// Text with a dark shadow, for labels drawn over pictures.
+void shadowed_text(ImDrawList* draw, ImVec2 at, ImU32 color, const char* text) {
+  draw->AddText(ImVec2(at.x + 1.0f, at.y + 1.0f), IM_COL32(0, 0, 0, 220), text);
+  draw->AddText(at, color, text);
+}
+
+const char* layer_name(const sim::Snapshot& s, int layer) {
+  if (!s.topology || layer < 0 || layer >= static_cast<int>(s.topology->layer_names.size())) {
+    return "outside";
+  }
+  return s.topology->layer_names[static_cast<size_t>(layer)].c_str();
+}
+
+// Rows of the Procedure panel, for its height.
+constexpr float kProcedureLines = 10.5f;
+constexpr float kControlsLines = 18.0f;
+
+// ---------------------------------------------------------------------------------------------
+// [SECTION] left column: Procedure, Timing, Scene, Log
+
+void procedure_panel(const UiFrame& f) {
   if (!ImGui::Begin("Procedure")) {
     ImGui::End();
     return;
   }
+  const SessionStatus& status = *f.status;
+  const sim::Snapshot& s = *f.snapshot;
   ImGui::TextUnformatted(status.scenario_name.empty() ? "(unnamed scenario)"
                                                       : status.scenario_name.c_str());
   ImGui::Separator();
   const auto& a = status.assistance;
   if (ImGui::BeginTable("procedure", 2, ImGuiTableFlags_SizingStretchProp)) {
-    row("time", "%.3f s", status.time);
-    row("step", "%lld", static_cast<long long>(status.step));
-    row("insertion depth", "%.2f mm", units::to_mm(status.insertion_depth));
-    row("target depth", "%.2f mm", units::to_mm(status.target_depth));
+    row("time, step", "%.2f s, %lld", status.time, static_cast<long long>(status.step));
+    row("drive", "%s", status.mode == DriveMode::Manual ? "manual (keyboard)" : "demo (scripted)");
+    row("insertion depth", "%.1f mm", units::to_mm(status.insertion_depth));
+    row("target depth", "%.1f mm", units::to_mm(status.target_depth));
     if (a.valid) {
       row("tip-target distance", "%.2f mm", units::to_mm(a.tip_target_distance));
       row("predicted miss", "%.2f mm", units::to_mm(a.predicted_miss));
     } else {
-      row_missing("tip-target distance");
-      row_missing("predicted miss");
+      row_missing("tip-target distance", "no tip reading yet");
+      row_missing("predicted miss", "no tip reading yet");
+    }
+    row("tip in", "%s%s", layer_name(s, s.tip_layer), s.tip_contact ? " (contact)" : "");
+    const Eigen::Vector3d& fb = s.base_force;
+    row("base force", "%.2f N", fb.norm());
+    if (s.events.empty()) {
+      row_missing("last event", "none yet");
+    } else {
+      const sim::SimEvent& e = s.events.back();
+      row("last event", "%s %s %.1f mm", e.kind.c_str(), e.layer_name.c_str(),
+          units::to_mm(e.depth_m));
     }
     ImGui::EndTable();
   }
   for (const auto& w : a.warnings) {
     ImGui::TextColored(ImVec4(1.0f, 0.75f, 0.3f, 1.0f), "%s", w.c_str());
   }
+  if (s.paused && !s.problem.empty()) {
+    ImGui::TextColored(ImVec4(1.0f, 0.4f, 0.3f, 1.0f), "paused: %s", s.problem.c_str());
+  }
   ImGui::End();
 }
 
-void timing_panel(const sim::Snapshot& snapshot) {
+void timing_panel(const UiFrame& f) {
   if (!ImGui::Begin("Timing")) {
     ImGui::End();
     return;
   }
+  const sim::Snapshot& s = *f.snapshot;
   const ImGuiTableFlags flags =
       ImGuiTableFlags_SizingStretchProp | ImGuiTableFlags_RowBg | ImGuiTableFlags_BordersInnerH;
-  if (ImGui::BeginTable("stages", 2, flags)) {
+  if (ImGui::BeginTable("stages", 3, flags)) {
     ImGui::TableSetupColumn("stage");
-    ImGui::TableSetupColumn("time [ms]");
+    ImGui::TableSetupColumn("ms");
+    ImGui::TableSetupColumn("share");
     ImGui::TableHeadersRow();
-    for (const auto& s : snapshot.stages) {
-      row(s.name, "%.3f", s.seconds / units::kMs);  // [ms]
+    for (const auto& st : s.stages) {
+      ImGui::TableNextRow();
+      ImGui::TableNextColumn();
+      ImGui::TextUnformatted(st.name);
+      ImGui::TableNextColumn();
+      ImGui::Text("%.2f", st.seconds / units::kMs);
+      ImGui::TableNextColumn();
+      ImGui::Text("%3.0f%%", s.step_seconds > 0.0 ? 100.0 * st.seconds / s.step_seconds : 0.0);
     }
-    if (snapshot.stages.empty()) row("(no step yet)", "-");
+    if (s.stages.empty()) {
+      ImGui::TableNextRow();
+      ImGui::TableNextColumn();
+      ImGui::TextDisabled("(no step yet)");
+    }
     ImGui::EndTable();
   }
-  ImGui::Separator();
-  // the whole step, and the step rate it would allow if nothing else ran
-  const double ms = snapshot.step_seconds / units::kMs;
-  if (snapshot.step_seconds >= 1e-5) {
-    ImGui::Text("step %.3f ms, up to %.0f Hz", ms, 1.0 / snapshot.step_seconds);
+  // the whole step, the step rate it would allow if nothing else ran, and the pace achieved
+  const double ms = s.step_seconds / units::kMs;
+  if (s.step_seconds >= 1e-5) {
+    ImGui::Text("step %.2f ms: up to %.0f Hz", ms, 1.0 / s.step_seconds);
   } else {
-    ImGui::Text("step < 0.01 ms, over 100 kHz");
+    ImGui::TextUnformatted("step < 0.01 ms");
   }
+  if (f.real_time_factor > 0.0) {
+    ImGui::Text("real-time factor %.2f", f.real_time_factor);
+  } else {
+    ImGui::TextDisabled("real-time factor: not running");
+  }
+  ImGui::Text("constraints %d rows, %d sweeps%s", s.constraint_rows, s.constraint_iterations,
+              s.constraint_converged ? "" : " (capped)");
+  ImGui::Text("CG %d it., residual %.1e", s.cg_iterations, s.tissue_residual);
   ImGui::End();
 }
 
-void colorbar(float max_pa) {
-  // a horizontal viridis bar from 0 to max with its end labels
-  ImDrawList* draw = ImGui::GetWindowDrawList();
-  const ImVec2 p = ImGui::GetCursorScreenPos();
-  const float w = ImGui::GetContentRegionAvail().x;
-  const float h = 10.0f;
-  constexpr int kSegments = 16;
-  for (int i = 0; i < kSegments; ++i) {
-    const float t0 = static_cast<float>(i) / kSegments;
-    const float t1 = static_cast<float>(i + 1) / kSegments;
-    const ImU32 c0 = to_imgui(render::viridis(t0));
-    const ImU32 c1 = to_imgui(render::viridis(t1));
-    draw->AddRectFilledMultiColor(ImVec2(p.x + w * t0, p.y), ImVec2(p.x + w * t1, p.y + h), c0, c1,
-                                  c1, c0);
-  }
-  ImGui::Dummy(ImVec2(w, h));
-  ImGui::Text("0");
-  char label[32];
-  std::snprintf(label, sizeof(label), "%.1f kPa", units::to_kpa(max_pa));
-  ImGui::SameLine(std::max(0.0f, w - ImGui::CalcTextSize(label).x));
-  ImGui::TextUnformatted(label);
-}
-
-void scene_panel(const sim::Snapshot& snapshot, const render::DrawOptions& options) {
+void scene_panel(const UiFrame& f, const render::DrawOptions& options) {
   if (!ImGui::Begin("Scene")) {
     ImGui::End();
     return;
   }
-  const sim::SurfaceTopology* topo = snapshot.topology.get();
-  const double height = snapshot.box_max.z() - snapshot.box_min.z();
+  const sim::Snapshot& s = *f.snapshot;
+  const sim::SurfaceTopology* topo = s.topology.get();
+  const double height = s.box_max.z() - s.box_min.z();
+  const std::vector<sim::Material>* materials =
+      f.scenario ? &f.scenario->model.layers : nullptr;
   if (topo != nullptr && !topo->layer_names.empty()) {
     const ImGuiTableFlags flags = ImGuiTableFlags_SizingFixedFit | ImGuiTableFlags_RowBg;
-    if (ImGui::BeginTable("layers", 2, flags)) {
+    if (ImGui::BeginTable("layers", 4, flags)) {
       ImGui::TableSetupColumn("layer", ImGuiTableColumnFlags_WidthStretch);
-      ImGui::TableSetupColumn("depth [mm]", ImGuiTableColumnFlags_WidthFixed);
+      ImGui::TableSetupColumn("mm");
+      ImGui::TableSetupColumn("E kPa");
+      ImGui::TableSetupColumn("punct. N");
       ImGui::TableHeadersRow();
       const size_t n = topo->layer_names.size();
       for (size_t l = 0; l < n; ++l) {
@@ -163,20 +245,28 @@ void scene_panel(const sim::Snapshot& snapshot, const render::DrawOptions& optio
         ImGui::SameLine();
         ImGui::TextUnformatted(topo->layer_names[l].c_str());
         ImGui::TableNextColumn();
-        ImGui::Text("%5.1f - %5.1f", units::to_mm(top), units::to_mm(bottom));
+        ImGui::Text("%.0f-%.0f", units::to_mm(top), units::to_mm(bottom));
+        ImGui::TableNextColumn();
+        if (materials && l < materials->size()) {
+          ImGui::Text("%.0f", units::to_kpa((*materials)[l].young_modulus));
+          ImGui::TableNextColumn();
+          ImGui::Text("%.2f", (*materials)[l].puncture_force);
+        } else {
+          ImGui::TextDisabled("-");
+          ImGui::TableNextColumn();
+          ImGui::TextDisabled("-");
+        }
       }
       ImGui::EndTable();
     }
   } else {
     ImGui::TextDisabled("no tissue");
   }
-  const Eigen::Vector3d size = snapshot.box_max - snapshot.box_min;
+  const Eigen::Vector3d size = s.box_max - s.box_min;
   ImGui::Text("block %.0f x %.0f x %.0f mm, %zu nodes", units::to_mm(size.x()),
-              units::to_mm(size.y()), units::to_mm(size.z()), snapshot.nodes.size());
-  ImGui::Text("needle %.2f mm diameter, %zu nodes",
-              units::to_mm(2.0 * static_cast<double>(snapshot.needle_radius)),
-              snapshot.needle.size());
-  if (options.coloring == render::TissueColoring::VonMises) colorbar(options.von_mises_max);
+              units::to_mm(size.y()), units::to_mm(size.z()), s.nodes.size());
+  ImGui::Text("needle %.2f mm, %zu nodes", units::to_mm(2.0 * static_cast<double>(s.needle_radius)),
+              s.needle.size());
   ImGui::End();
 }
 
@@ -198,93 +288,433 @@ void log_panel(const SessionStatus& status) {
   ImGui::End();
 }
 
+// ---------------------------------------------------------------------------------------------
+// [SECTION] right column: Controls, Forces
+
+// A line plot of y against x in the rectangle [p0, p1) with axis labels, and vertical markers
+// at `marks` (labelled).
+struct Series {
+  std::vector<ImVec2> points;  // (x, y) in plot units
+  ImU32 color = 0;
+  const char* name = "";
+};
+
+void plot(ImDrawList* draw, ImVec2 p0, ImVec2 p1, const std::vector<Series>& series,
+          const std::vector<std::pair<float, std::string>>& marks, float x_max, const char* x_unit,
+          const char* y_unit) {
+  const float left = 34.0f, bottom = 16.0f;  // room for the tick labels
+  const ImVec2 a(p0.x + left, p0.y + 2.0f), b(p1.x - 4.0f, p1.y - bottom);
+  draw->AddRectFilled(a, b, IM_COL32(20, 22, 26, 255));
+  draw->AddRect(a, b, IM_COL32(90, 95, 105, 255));
+  float y_lo = 0.0f, y_hi = 0.0f;
+  for (const Series& s : series) {
+    for (const ImVec2& p : s.points) {
+      y_lo = std::min(y_lo, p.y);
+      y_hi = std::max(y_hi, p.y);
+    }
+  }
+  // float to double: a hair less, so that 0.1f rounds to the nice 0.1 and not to 0.15
+  auto nice = [](float v) { return static_cast<float>(render::nice_ceiling(v * (1.0 - 1e-6))); };
+  y_hi = nice(std::max(y_hi, 0.1f));
+  if (y_lo < 0.0f) y_lo = -nice(-y_lo);
+  x_max = nice(std::max(x_max, 1e-3f));
+  auto to_px = [&](ImVec2 p) {
+    return ImVec2(a.x + (b.x - a.x) * p.x / x_max,
+                  b.y - (b.y - a.y) * (p.y - y_lo) / std::max(y_hi - y_lo, 1e-6f));
+  };
+  // grid and labels: zero line, the top, and the x range
+  const ImU32 label = IM_COL32(170, 175, 185, 255);
+  char text[32];
+  if (y_lo < 0.0f) draw->AddLine(to_px({0, 0}), to_px({x_max, 0}), IM_COL32(70, 75, 85, 255));
+  std::snprintf(text, sizeof(text), "%g", static_cast<double>(y_hi));
+  draw->AddText(ImVec2(p0.x, a.y - 2.0f), label, text);
+  std::snprintf(text, sizeof(text), "%g", static_cast<double>(y_lo));
+  draw->AddText(ImVec2(p0.x, b.y - ImGui::GetFontSize()), label, text);
+  draw->AddText(ImVec2(p0.x, 0.5f * (a.y + b.y) - 0.5f * ImGui::GetFontSize()), label, y_unit);
+  draw->AddText(ImVec2(a.x, b.y + 1.0f), label, "0");
+  std::snprintf(text, sizeof(text), "%g %s", static_cast<double>(x_max), x_unit);
+  draw->AddText(ImVec2(b.x - ImGui::CalcTextSize(text).x, b.y + 1.0f), label, text);
+  draw->PushClipRect(a, b, true);
+  for (const auto& [x, name] : marks) {
+    const ImVec2 top = to_px({x, y_hi}), low = to_px({x, y_lo});
+    for (float y = top.y; y < low.y; y += 6.0f) {
+      draw->AddLine(ImVec2(top.x, y), ImVec2(top.x, std::min(y + 3.0f, low.y)),
+                    IM_COL32(255, 110, 90, 230));
+    }
+    draw->AddText(ImVec2(top.x + 2.0f, top.y + 1.0f), IM_COL32(255, 140, 120, 255), name.c_str());
+  }
+  for (const Series& s : series) {
+    if (s.points.size() < 2) continue;
+    std::vector<ImVec2> px(s.points.size());
+    std::transform(s.points.begin(), s.points.end(), px.begin(), to_px);
+    draw->AddPolyline(px.data(), static_cast<int>(px.size()), s.color, 0, 1.5f);
+  }
+  draw->PopClipRect();
+  // legend
+  float x = a.x + 4.0f;
+  for (const Series& s : series) {
+    draw->AddText(ImVec2(x, a.y + 2.0f), s.color, s.name);
+    x += ImGui::CalcTextSize(s.name).x + 10.0f;
+  }
+}
+
+void forces_panel(const UiFrame& f) {
+  if (!ImGui::Begin("Forces")) {
+    ImGui::End();
+    return;
+  }
+  const SessionStatus& status = *f.status;
+  const sim::Snapshot& s = *f.snapshot;
+  const Eigen::Vector3d& fb = s.base_force;
+  ImGui::Text("base force %.2f N  (%.2f, %.2f, %.2f)", fb.norm(), fb.x(), fb.y(), fb.z());
+  Series axial_t{{}, IM_COL32(250, 210, 80, 255), "axial"};
+  Series lateral_t{{}, IM_COL32(90, 200, 250, 255), "lateral"};
+  Series axial_d = axial_t, lateral_d = lateral_t;
+  float t_max = 1.0f, d_max = 10.0f;  // [s], [mm]
+  for (const ForceSample& fs : status.forces) {
+    const float t = static_cast<float>(fs.time);
+    const float d = static_cast<float>(units::to_mm(fs.depth));
+    axial_t.points.push_back({t, static_cast<float>(fs.axial)});
+    lateral_t.points.push_back({t, static_cast<float>(fs.lateral)});
+    // against depth: only while inside (depth > 0), in the order they came
+    if (fs.depth > 0.0) {
+      axial_d.points.push_back({d, static_cast<float>(fs.axial)});
+      lateral_d.points.push_back({d, static_cast<float>(fs.lateral)});
+    }
+    t_max = std::max(t_max, t);
+    d_max = std::max(d_max, d);
+  }
+  std::vector<std::pair<float, std::string>> marks_t, marks_d;
+  for (const sim::SimEvent& e : s.events) {
+    if (e.kind != "puncture") continue;
+    const std::string name = e.layer_name.empty() ? "P" : e.layer_name.substr(0, 12);
+    marks_t.push_back({static_cast<float>(e.t_s), name});
+    marks_d.push_back({static_cast<float>(units::to_mm(e.depth_m)), name});
+  }
+  ImDrawList* draw = ImGui::GetWindowDrawList();
+  const float w = ImGui::GetContentRegionAvail().x;
+  const float h = std::max(60.0f, 0.5f * (ImGui::GetContentRegionAvail().y - 2.0f * ImGui::GetTextLineHeightWithSpacing()));
+  ImGui::TextDisabled("against time (puncture events dashed)");
+  ImVec2 p = ImGui::GetCursorScreenPos();
+  plot(draw, p, ImVec2(p.x + w, p.y + h), {axial_t, lateral_t}, marks_t, t_max, "s", "N");
+  ImGui::Dummy(ImVec2(w, h));
+  ImGui::TextDisabled("against insertion depth");
+  p = ImGui::GetCursorScreenPos();
+  plot(draw, p, ImVec2(p.x + w, p.y + h), {axial_d, lateral_d}, marks_d, d_max, "mm", "N");
+  ImGui::Dummy(ImVec2(w, h));
+  ImGui::End();
+}
+
+// ---------------------------------------------------------------------------------------------
+// [SECTION] slice views
+
+// One orthogonal slice through the target: the plane with normal `normal_axis` (0 = x, 1 = y)
+// through `centre`, drawn with world `h_axis` to the right and depth (-z) downwards.
+void slice_view(const char* title, const UiFrame& f, const render::DrawOptions& options,
+                int normal_axis, const Eigen::Vector3d& centre,
+                const std::vector<render::Marker>& markers, const std::vector<render::PathOverlay>& paths) {
+  const sim::Snapshot& s = *f.snapshot;
+  const int h_axis = normal_axis == 0 ? 1 : 0;
+  char name[96];
+  std::snprintf(name, sizeof(name), "%s  (%c = %.1f mm)###%s", title, "xy"[normal_axis],
+                units::to_mm(centre[normal_axis]), title);
+  if (!ImGui::Begin(name)) {
+    ImGui::End();
+    return;
+  }
+  ImDrawList* draw = ImGui::GetWindowDrawList();
+  const ImVec2 avail = ImGui::GetContentRegionAvail();
+  const ImVec2 origin = ImGui::GetCursorScreenPos();
+  const float text_h = ImGui::GetTextLineHeightWithSpacing();
+  // picture area: left margin for depth ticks, right margin for layer names, a line below
+  const float left = 40.0f, right = 8.0f;
+  const ImVec2 area0(origin.x + left, origin.y + 2.0f);
+  const ImVec2 area1(origin.x + avail.x - right, origin.y + avail.y - text_h - 2.0f);
+  const double top_z = s.box_max.z();
+  const double h_lo = s.box_min[h_axis] - 2e-3, h_hi = s.box_max[h_axis] + 2e-3;
+  const double z_lo = s.box_min.z() - 2e-3, z_hi = top_z + 12e-3;
+  const double scale = std::min((area1.x - area0.x) / (h_hi - h_lo), (area1.y - area0.y) / (z_hi - z_lo));
+  const float pic_w = static_cast<float>(scale * (h_hi - h_lo));
+  const ImVec2 pic0(area0.x + 0.5f * (area1.x - area0.x - pic_w), area0.y);
+  auto to_px = [&](const Eigen::Vector3f& p) {
+    return ImVec2(pic0.x + static_cast<float>(scale * (p[h_axis] - h_lo)),
+                  pic0.y + static_cast<float>(scale * (z_hi - p.z())));
+  };
+  const ImVec2 pic1(pic0.x + pic_w, pic0.y + static_cast<float>(scale * (z_hi - z_lo)));
+  draw->AddRectFilled(pic0, pic1, IM_COL32(14, 15, 18, 255));
+  draw->PushClipRect(pic0, pic1, true);
+
+  // the section, stress-coloured, each vertex its own colour
+  render::Plane plane;
+  plane.normal = Eigen::Vector3f::Unit(normal_axis);
+  plane.point = centre.cast<float>() + 1e-5f * plane.normal;  // off grid planes (see cut_plane)
+  thread_local render::Section section;
+  render::cut_section(s, plane, section);
+  const float stress_scale = options.von_mises_max > 0.0f ? 1.0f / options.von_mises_max : 0.0f;
+  const ImVec2 white_uv = ImGui::GetFontTexUvWhitePixel();
+  int triangles = 0;
+  for (const auto& poly : section.polygons) triangles += poly.count - 2;
+  if (triangles > 0) {
+    draw->PrimReserve(3 * triangles, 3 * triangles);
+    for (const auto& poly : section.polygons) {
+      for (int k = 1; k + 1 < poly.count; ++k) {
+        for (int j : {0, k, k + 1}) {
+          const render::SectionVertex& v = section.vertices[static_cast<size_t>(poly.first + j)];
+          draw->PrimWriteIdx(static_cast<ImDrawIdx>(draw->_VtxCurrentIdx));
+          draw->PrimWriteVtx(to_px(v.position), white_uv,
+                             to_imgui(render::viridis(v.von_mises * stress_scale)));
+        }
+      }
+    }
+  }
+  // layer interfaces (white) and the tissue outline (grey)
+  for (const auto& seg : section.interfaces) {
+    draw->AddLine(to_px(seg.a), to_px(seg.b), IM_COL32(255, 255, 255, 200), 1.5f);
+  }
+  for (const auto& seg : section.outline) {
+    draw->AddLine(to_px(seg.a), to_px(seg.b), IM_COL32(200, 205, 215, 255), 1.5f);
+  }
+  // overlays: planned path, trail and the needle, projected orthogonally onto the plane
+  for (const auto& path : paths) {
+    const ImU32 c = to_imgui(path.color);
+    for (size_t i = 1; i < path.points.size(); ++i) {
+      const ImVec2 a = to_px(path.points[i - 1]), b = to_px(path.points[i]);
+      if (path.dash > 0.0f) {
+        // dashes of ~6 px
+        const float len = std::hypot(b.x - a.x, b.y - a.y);
+        for (float t = 0.0f; t < len; t += 10.0f) {
+          const float t1 = std::min(t + 6.0f, len);
+          draw->AddLine(ImVec2(a.x + (b.x - a.x) * t / len, a.y + (b.y - a.y) * t / len),
+                        ImVec2(a.x + (b.x - a.x) * t1 / len, a.y + (b.y - a.y) * t1 / len), c,
+                        1.5f);
+        }
+      } else {
+        draw->AddLine(a, b, c, 2.0f);
+      }
+    }
+  }
+  if (s.needle.size() >= 2) {
+    std::vector<ImVec2> px;
+    for (const auto& p : s.needle) px.push_back(to_px(p));
+    draw->AddPolyline(px.data(), static_cast<int>(px.size()), IM_COL32(20, 20, 24, 255), 0, 4.0f);
+    draw->AddPolyline(px.data(), static_cast<int>(px.size()), IM_COL32(215, 220, 230, 255), 0,
+                      2.0f);
+  }
+  draw->PopClipRect();
+
+  // fiducials: every one projected, clamped to the picture with an arrow when outside it;
+  // hollow when more than 1 mm out of the plane (the label then says by how much)
+  for (const auto& m : markers) {
+    ImVec2 p = to_px(m.position);
+    const bool inside = p.x >= pic0.x && p.x <= pic1.x && p.y >= pic0.y && p.y <= pic1.y;
+    const ImU32 c = to_imgui(m.color);
+    const float off_plane = plane.distance(m.position) - 1e-5f;
+    char label[48];
+    if (inside) {
+      const float r = m.label.size() > 1 && m.label[0] == 'N' ? 3.0f : 4.5f;
+      if (std::abs(off_plane) > 1e-3f) {
+        draw->AddCircle(p, r + 0.5f, c, 12, 2.0f);
+        std::snprintf(label, sizeof(label), "%s %+.1f", m.label.c_str(),
+                      units::to_mm(off_plane));
+      } else {
+        draw->AddCircleFilled(p, r, c);
+        draw->AddCircle(p, r + 0.5f, IM_COL32(0, 0, 0, 200), 12, 1.0f);
+        std::snprintf(label, sizeof(label), "%s", m.label.c_str());
+      }
+    } else {
+      // an arrow at the border pointing towards the marker, with its distance above the surface
+      const ImVec2 q(std::clamp(p.x, pic0.x + 6.0f, pic1.x - 6.0f),
+                     std::clamp(p.y, pic0.y + 6.0f, pic1.y - 6.0f));
+      const float dx = p.x - q.x, dy = p.y - q.y, n = std::max(std::hypot(dx, dy), 1e-3f);
+      const ImVec2 u(dx / n, dy / n), v(-u.y, u.x);
+      draw->AddTriangleFilled(ImVec2(q.x + 6.0f * u.x, q.y + 6.0f * u.y),
+                              ImVec2(q.x - 4.0f * u.x + 4.0f * v.x, q.y - 4.0f * u.y + 4.0f * v.y),
+                              ImVec2(q.x - 4.0f * u.x - 4.0f * v.x, q.y - 4.0f * u.y - 4.0f * v.y),
+                              c);
+      std::snprintf(label, sizeof(label), "%s %.0f mm", m.label.c_str(),
+                    units::to_mm(static_cast<double>(m.position.z()) - top_z));
+      p = q;
+    }
+    const ImVec2 size = ImGui::CalcTextSize(label);
+    ImVec2 at(p.x + 6.0f, p.y - size.y - 1.0f);
+    if (at.x + size.x > pic1.x + right - 2.0f) at.x = p.x - 6.0f - size.x;
+    if (at.y < pic0.y) at.y = p.y + 2.0f;
+    shadowed_text(draw, at, to_imgui((0.5f * (m.color + Eigen::Vector3f::Ones())).cwiseMin(1.0f)),
+                  label);
+  }
+
+  // depth ticks every 10 mm on the left, from the rest surface
+  const ImU32 label_color = IM_COL32(190, 195, 205, 255);
+  char text[48];
+  for (int mm = 0; mm <= static_cast<int>(units::to_mm(top_z - z_lo)); mm += 10) {
+    const float y = pic0.y + static_cast<float>(scale * (z_hi - (top_z - mm * units::kMm)));
+    draw->AddLine(ImVec2(pic0.x - 4.0f, y), ImVec2(pic0.x, y), label_color);
+    std::snprintf(text, sizeof(text), "%d", mm);
+    draw->AddText(ImVec2(pic0.x - 6.0f - ImGui::CalcTextSize(text).x, y - 0.5f * ImGui::GetFontSize()),
+                  label_color, text);
+  }
+  draw->AddText(ImVec2(origin.x, pic0.y), label_color, "mm");
+  // layer names inside the picture, under the top of each layer
+  if (s.topology) {
+    const auto& t = *s.topology;
+    for (size_t l = 0; l < t.layer_names.size() && l < t.layer_top_depth.size(); ++l) {
+      const float y = pic0.y + static_cast<float>(scale * (z_hi - (top_z - t.layer_top_depth[l])));
+      const Eigen::Vector3f c = render::layer_color(options, t, static_cast<int>(l));
+      shadowed_text(draw, ImVec2(pic0.x + static_cast<float>(scale * 2e-3) + 3.0f, y + 2.0f),
+                    to_imgui((0.35f * c + 0.65f * Eigen::Vector3f::Ones()).cwiseMin(1.0f)),
+                    t.layer_names[l].c_str());
+    }
+  }
+  // the in-plane tip-target error (seed 001, eq. 9: each slice gives one component)
+  ImGui::SetCursorScreenPos(ImVec2(origin.x, area1.y + 2.0f));
+  if (f.scenario && !f.scenario->targets.empty()) {
+    const Eigen::Vector3d d = s.needle_tip - f.scenario->targets.front().position;
+    ImGui::Text("tip - T: %c %+.1f mm, depth %+.1f mm", "xy"[h_axis], units::to_mm(d[h_axis]),
+                units::to_mm(-d.z()));
+  } else {
+    ImGui::TextDisabled("no target");
+  }
+  ImGui::End();
+}
+
 }  // namespace
 
-float panel_column_width() { return kMargin + kPanelWidth + kMargin; }
-
-void draw_panels(const SessionStatus& status, const sim::Snapshot& snapshot,
-                 const render::DrawOptions& options, PanelLayout& layout) {
-  // heights fit the content; when its shape changes (the first step adds the stage rows, the
-  // window is resized) the column is laid out again, otherwise the user may move and size it
+void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayout& layout) {
   const ImVec2 display = ImGui::GetIO().DisplaySize;
+  const UiLayout l = compute_layout(display.x, display.y);
+  const sim::Snapshot& s = *f.snapshot;
   PanelLayout now;
-  now.stages = std::max<size_t>(snapshot.stages.size(), 1);
-  now.layers = snapshot.topology ? snapshot.topology->layer_names.size() : 1;
-  now.warnings = status.assistance.warnings.size();
-  now.colorbar = options.coloring == render::TissueColoring::VonMises;
+  now.stages = std::max<size_t>(s.stages.size(), 1);
+  now.layers = s.topology ? s.topology->layer_names.size() : 1;
+  now.warnings = f.status->assistance.warnings.size();
+  now.display_width = display.x;
   now.display_height = display.y;
   const ImGuiCond cond = now == layout ? ImGuiCond_FirstUseEver : ImGuiCond_Always;
   layout = now;
 
-  const float procedure = panel_height(7.5f + static_cast<float>(now.warnings));
-  const float timing = panel_height(2.5f + static_cast<float>(now.stages));
-  const float scene = panel_height(3.0f + static_cast<float>(now.layers) + (now.colorbar ? 2 : 0));
-  float y = kMargin;
-  place(kMargin, y, kPanelWidth, procedure, cond);
-  procedure_panel(status);
-  y += procedure + kGap;
-  place(kMargin, y, kPanelWidth, timing, cond);
-  timing_panel(snapshot);
-  y += timing + kGap;
-  place(kMargin, y, kPanelWidth, scene, cond);
-  scene_panel(snapshot, options);
-  y += scene + kGap;
-  place(kMargin, y, kPanelWidth, std::max(panel_height(3.0f), display.y - y - kMargin), cond);
-  log_panel(status);
+  // left column, heights fitted to the content; the Log takes the rest
+  const float procedure = panel_height(kProcedureLines + static_cast<float>(now.warnings));
+  const float timing = panel_height(5.5f + static_cast<float>(now.stages));
+  const float scene = panel_height(3.5f + static_cast<float>(now.layers));
+  float y = l.left_min.y;
+  const float x = l.left_min.x, w = l.column;
+  place(x, y, w, procedure, cond);
+  procedure_panel(f);
+  y += procedure + l.gap;
+  place(x, y, w, timing, cond);
+  timing_panel(f);
+  y += timing + l.gap;
+  place(x, y, w, scene, cond);
+  scene_panel(f, options);
+  y += scene + l.gap;
+  place(x, y, w, std::max(panel_height(2.0f), l.left_max.y - y), cond);
+  log_panel(*f.status);
+
+  // right column: Forces under Controls
+  const float controls = panel_height(kControlsLines);
+  const float fy = l.right_min.y + controls + l.gap;
+  place(l.right_min.x, fy, l.column, std::max(panel_height(6.0f), l.right_max.y - fy), cond);
+  forces_panel(f);
+
+  // bottom strip: the slice views through the target (or the entry point's axis)
+  Eigen::Vector3d centre = s.needle_tip;
+  if (f.scenario) {
+    centre = f.scenario->targets.empty() ? f.scenario->procedure.entry_point
+                                         : f.scenario->targets.front().position;
+  }
+  const std::vector<render::Marker> markers =
+      f.scenario ? session_markers(*f.scenario, *f.status, s) : std::vector<render::Marker>{};
+  const std::vector<render::PathOverlay> paths =
+      f.scenario ? session_paths(*f.scenario, *f.status) : std::vector<render::PathOverlay>{};
+  const float sw = 0.5f * (l.strip_max.x - l.strip_min.x - l.gap);
+  const float sh = l.strip_max.y - l.strip_min.y;
+  place(l.strip_min.x, l.strip_min.y, sw, sh, cond);
+  slice_view("Axial", f, options, 1, centre, markers, paths);
+  place(l.strip_min.x + sw + l.gap, l.strip_min.y, sw, sh, cond);
+  slice_view("Sagittal", f, options, 0, centre, markers, paths);
 }
 
-ControlRequests draw_controls(bool running, double real_time_factor, render::DrawOptions& options) {
+ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   ControlRequests r;
   const ImVec2 display = ImGui::GetIO().DisplaySize;
-  // top right, anchored by its right edge (pivot (1, 0)) whatever width it fits to
-  ImGui::SetNextWindowPos(ImVec2(display.x - kMargin, kMargin), ImGuiCond_FirstUseEver,
-                          ImVec2(1.0f, 0.0f));
-  if (!ImGui::Begin("Controls", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+  const UiLayout l = compute_layout(display.x, display.y);
+  place(l.right_min.x, l.right_min.y, l.column, panel_height(kControlsLines), ImGuiCond_Always);
+  if (!ImGui::Begin("Controls", nullptr, ImGuiWindowFlags_NoResize)) {
     ImGui::End();
     return r;
   }
-  if (ImGui::Button(running ? "Pause" : "Start", ImVec2(70.0f, 0.0f))) r.toggle_running = true;
+  const float bw = (ImGui::GetContentRegionAvail().x - 2.0f * ImGui::GetStyle().ItemSpacing.x) / 3.0f;
+  if (ImGui::Button(f.running ? "Pause" : "Start", ImVec2(bw, 0.0f))) r.toggle_running = true;
   ImGui::SameLine();
-  if (running) ImGui::BeginDisabled();
-  if (ImGui::Button("Step", ImVec2(70.0f, 0.0f))) r.step = true;
-  if (running) ImGui::EndDisabled();
+  if (f.running) ImGui::BeginDisabled();
+  if (ImGui::Button("Step", ImVec2(bw, 0.0f))) r.step = true;
+  if (f.running) ImGui::EndDisabled();
   ImGui::SameLine();
-  if (ImGui::Button("Reset", ImVec2(70.0f, 0.0f))) r.reset = true;
-  ImGui::Text("%s, %.2fx real time", running ? "running" : "paused", real_time_factor);
-  ImGui::Text("UI %.0f Hz", static_cast<double>(ImGui::GetIO().Framerate));
+  if (ImGui::Button("Reset", ImVec2(bw, 0.0f))) r.reset = true;
+  ImGui::Text("%s, UI %.0f Hz", f.running ? "running" : "paused",
+              static_cast<double>(ImGui::GetIO().Framerate));
+  int mode = f.status->mode == DriveMode::Manual ? 1 : 0;
+  ImGui::TextUnformatted("drive");
+  ImGui::SameLine();
+  if (ImGui::RadioButton("demo", &mode, 0)) r.mode = DriveMode::Scripted;
+  ImGui::SameLine();
+  if (ImGui::RadioButton("manual", &mode, 1)) r.mode = DriveMode::Manual;
+  ImGui::TextDisabled("W/S insert/retract, arrows lateral,");
+  ImGui::TextDisabled("Q/E rotate (any of them: manual)");
   ImGui::Separator();
+  static const std::pair<const char*, render::CameraPreset> kPresets[] = {
+      {"front", render::CameraPreset::Front}, {"side", render::CameraPreset::Side},
+      {"top", render::CameraPreset::Top},     {"needle", render::CameraPreset::Needle},
+      {"3/4", render::CameraPreset::Oblique},
+  };
+  for (const auto& [label, preset] : kPresets) {
+    if (ImGui::SmallButton(label)) r.preset = preset;
+    ImGui::SameLine();
+  }
+  if (ImGui::SmallButton("frame")) r.frame_view = true;
+  int cut = static_cast<int>(options.cut);
+  ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 75.0f);
+  if (ImGui::Combo("cut plane", &cut, "off\0sagittal\0axial\0facing camera\0")) {
+    options.cut = static_cast<render::CutPlane>(cut);
+  }
   int coloring = options.coloring == render::TissueColoring::Layer ? 0 : 1;
+  ImGui::TextUnformatted("surface");
+  ImGui::SameLine();
   ImGui::RadioButton("layers", &coloring, 0);
   ImGui::SameLine();
   ImGui::RadioButton("von Mises", &coloring, 1);
   options.coloring =
       coloring == 0 ? render::TissueColoring::Layer : render::TissueColoring::VonMises;
-  if (options.coloring == render::TissueColoring::VonMises) {
-    float max_kpa = options.von_mises_max / static_cast<float>(units::kKPa);
-    ImGui::PushItemWidth(kControlsWidth - 90.0f);
-    if (ImGui::SliderFloat("max [kPa]", &max_kpa, 0.1f, 200.0f, "%.1f",
-                           ImGuiSliderFlags_Logarithmic)) {
-      options.von_mises_max = max_kpa * static_cast<float>(units::kKPa);
-    }
-    ImGui::PopItemWidth();
+  float max_kpa = options.von_mises_max / static_cast<float>(units::kKPa);
+  if (options.von_mises_auto) ImGui::BeginDisabled();
+  ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 130.0f);
+  if (ImGui::SliderFloat("kPa", &max_kpa, 0.1f, 200.0f, "%.1f",
+                         ImGuiSliderFlags_Logarithmic)) {
+    options.von_mises_max = max_kpa * static_cast<float>(units::kKPa);
   }
-  ImGui::PushItemWidth(kControlsWidth - 90.0f);
+  if (options.von_mises_auto) ImGui::EndDisabled();
+  ImGui::PopItemWidth();
+  ImGui::SameLine();
+  ImGui::Checkbox("auto", &options.von_mises_auto);
   ImGui::SliderFloat("opacity", &options.tissue_opacity, 0.1f, 1.0f, "%.2f");
   ImGui::PopItemWidth();
   ImGui::Checkbox("smooth", &options.smooth_shading);
   ImGui::SameLine();
   ImGui::Checkbox("tissue", &options.show_tissue);
   ImGui::SameLine();
+  ImGui::Checkbox("driver", &options.show_driver);
   ImGui::Checkbox("markers", &options.show_markers);
+  ImGui::SameLine();
   bool antialias = options.samples > 1;
   if (ImGui::Checkbox("antialias", &antialias)) options.samples = antialias ? 4 : 0;
-  if (ImGui::Button("Frame")) r.frame_view = true;
-  ImGui::SameLine();
-  ImGui::TextDisabled("(F)  space: start/pause");
-  ImGui::TextDisabled("drag: orbit, right: pan, wheel: zoom");
+  ImGui::TextDisabled("drag orbit, right pan, wheel zoom");
+  ImGui::TextDisabled("F frame, 1-5 views, Space start/pause");
   ImGui::End();
   return r;
 }
+
+// ---------------------------------------------------------------------------------------------
+// [SECTION] 3D view overlays: labels, colour bar
 
 void draw_marker_labels(const std::vector<render::Marker>& markers,
                         const render::OrbitCamera& camera) {
@@ -299,9 +729,71 @@ void draw_marker_labels(const std::vector<render::Marker>& markers,
     if (!p) continue;
     const ImVec2 at(std::round(p->x() + 8.0f), std::round(p->y() - 8.0f - ImGui::GetFontSize()));
     const Eigen::Vector3f light = (0.5f * (m.color + Eigen::Vector3f::Ones())).cwiseMin(1.0f);
-    draw->AddText(ImVec2(at.x + 1.0f, at.y + 1.0f), IM_COL32(0, 0, 0, 200), m.label.c_str());
-    draw->AddText(at, to_imgui(light), m.label.c_str());
+    shadowed_text(draw, at, to_imgui(light), m.label.c_str());
   }
+}
+
+void colorbar_rect(const UiLayout& l, ImVec2* min, ImVec2* max) {
+  const float height = std::clamp(0.6f * (l.view_max.y - l.view_min.y), 80.0f, 320.0f);
+  const float x1 = l.view_max.x - 58.0f;
+  const float y0 = l.view_min.y + 36.0f;
+  *min = ImVec2(x1 - 16.0f, y0);
+  *max = ImVec2(x1, y0 + height);
+}
+
+void draw_colorbar(const UiLayout& l, const render::DrawOptions& options) {
+  const bool shown =
+      options.cut != render::CutPlane::Off || options.coloring == render::TissueColoring::VonMises;
+  if (!shown || !(options.von_mises_max > 0.0f)) return;
+  ImDrawList* draw = ImGui::GetBackgroundDrawList();
+  ImVec2 a, b;
+  colorbar_rect(l, &a, &b);
+  // a dark plate behind bar, ticks and title so they read on any background
+  draw->AddRectFilled(ImVec2(a.x - 10.0f, a.y - 26.0f), ImVec2(b.x + 52.0f, b.y + 10.0f),
+                      IM_COL32(10, 11, 14, 190), 4.0f);
+  constexpr int kSegments = 48;
+  for (int i = 0; i < kSegments; ++i) {
+    // top = high stress
+    const float t0 = 1.0f - static_cast<float>(i) / kSegments;
+    const float t1 = 1.0f - static_cast<float>(i + 1) / kSegments;
+    const float y0 = a.y + (b.y - a.y) * static_cast<float>(i) / kSegments;
+    const float y1 = a.y + (b.y - a.y) * static_cast<float>(i + 1) / kSegments;
+    const ImU32 c0 = to_imgui(render::viridis(t0)), c1 = to_imgui(render::viridis(t1));
+    draw->AddRectFilledMultiColor(ImVec2(a.x, y0), ImVec2(b.x, y1), c0, c0, c1, c1);
+  }
+  draw->AddRect(a, b, IM_COL32(220, 220, 225, 255));
+  const double max_kpa = units::to_kpa(options.von_mises_max);
+  const ImU32 text = IM_COL32(230, 232, 236, 255);
+  char label[32];
+  for (double tick : render::colorbar_ticks(max_kpa)) {
+    const float y = b.y - (b.y - a.y) * static_cast<float>(tick / max_kpa);
+    draw->AddLine(ImVec2(b.x, y), ImVec2(b.x + 4.0f, y), text);
+    std::snprintf(label, sizeof(label), "%g", tick);
+    draw->AddText(ImVec2(b.x + 6.0f, y - 0.5f * ImGui::GetFontSize()), text, label);
+  }
+  draw->AddText(ImVec2(a.x - 4.0f, a.y - 22.0f), text, "VM kPa");
+}
+
+// ---------------------------------------------------------------------------------------------
+// [SECTION] manual mode
+
+std::optional<Jog> manual_jog(const ManualKeys& k, double dt, const Eigen::Vector3d& axis,
+                              const ManualSpeeds& speeds) {
+  if (!k.any() || !(dt > 0.0)) return std::nullopt;
+  dt = std::min(dt, 0.1);  // a stalled frame does not fling the needle
+  auto sign = [](bool plus, bool minus) { return (plus ? 1.0 : 0.0) - (minus ? 1.0 : 0.0); };
+  const Eigen::Vector3d a = axis.normalized();
+  // lateral directions: world x and y made orthogonal to the axis
+  Eigen::Vector3d ex = Eigen::Vector3d::UnitX() - a.x() * a;
+  Eigen::Vector3d ey = Eigen::Vector3d::UnitY() - a.y() * a;
+  if (ex.squaredNorm() < 1e-9) ex = a.cross(Eigen::Vector3d::UnitY());
+  if (ey.squaredNorm() < 1e-9) ey = a.cross(Eigen::Vector3d::UnitX());
+  Jog j;
+  j.translation = dt * (speeds.insertion * sign(k.insert, k.retract) * a +
+                        speeds.lateral * (sign(k.right, k.left) * ex.normalized() +
+                                          sign(k.forward, k.back) * ey.normalized()));
+  j.rotation = dt * speeds.rotation * sign(k.rotate_ccw, k.rotate_cw);
+  return j;
 }
 
 }  // namespace acus::app

@@ -1,37 +1,73 @@
 #pragma once
-// The ImGui panels of the Acus window and screenshots: Procedure, Timing, Scene and Log in a
-// column on the left (placed when they first appear or their content changes shape), Controls on
-// the right in the GUI, and the marker labels over the 3D view. The code speaks SI; the panels
-// print mm, kPa, ms. Call between ImGui::NewFrame() and ImGui::Render().
+// The ImGui panels of the Acus window and screenshots. Layout (UiLayout): Procedure, Timing,
+// Scene and Log in a column on the left; Controls and Forces in a column on the right; the axial
+// and sagittal slice views side by side in a strip along the bottom of the centre; the 3D view
+// fills the rest, with the marker labels and the von Mises colour bar drawn over it. Panels are
+// placed when they first appear or when their content or the window changes shape. The code
+// speaks SI; the panels print mm, kPa, N, ms. Call between ImGui::NewFrame() and ImGui::Render().
+
+#include <imgui.h>
 
 #include <cstddef>
+#include <optional>
 #include <vector>
 
+#include "app/overlays.h"
+#include "app/scenario.h"
 #include "app/session.h"
+#include "app/sim_runner.h"
 #include "render/renderer.h"
 #include "sim/snapshot.h"
 
 namespace acus::app {
 
-/// Width of the left panel column including its margins [px]; the 3D view centres the tissue
-/// in the rest of the window.
-float panel_column_width();
+/// Where the panels and the free 3D area are, for a display of a given size [px].
+struct UiLayout {
+  float margin = 10.0f;  // around the panels [px]
+  float gap = 8.0f;      // between panels [px]
+  float column = 300.0f; // width of the left and right columns [px]
+  ImVec2 display{0.0f, 0.0f};
+  ImVec2 left_min, left_max;    // left column
+  ImVec2 right_min, right_max;  // right column
+  ImVec2 strip_min, strip_max;  // bottom strip of the centre (slice views)
+  ImVec2 view_min, view_max;    // the free part of the 3D view
+};
 
-/// What the left column was last laid out for; the column is placed again (overriding where
-/// the user moved or sized its panels) only when one of these changes.
+/// The layout for a display of width x height pixels (the strip takes ~36% of the height,
+/// between 200 and 320 px).
+UiLayout compute_layout(float width, float height);
+
+/// Sets the camera's lens shifts so the view centres on the layout's free area.
+void fit_camera_to_layout(const UiLayout& layout, render::OrbitCamera& camera);
+
+/// Frames the tissue box (and a little of the needle above it) in the free area.
+void frame_tissue(const UiLayout& layout, const sim::Snapshot& snapshot,
+                  render::OrbitCamera& camera);
+
+/// What the panels show this frame.
+struct UiFrame {
+  const SessionStatus* status = nullptr;
+  const sim::Snapshot* snapshot = nullptr;
+  const Scenario* scenario = nullptr;
+  bool running = false;             // the simulation is stepping
+  double real_time_factor = 0.0;    // simulated seconds per wall second (0: unknown)
+};
+
+/// What the column was last laid out for; panels are placed again (overriding where the user
+/// moved or sized them) only when one of these changes.
 struct PanelLayout {
   size_t stages = 0;             // rows of the Timing table
   size_t layers = 0;             // rows of the Scene table
   size_t warnings = 0;           // warning lines of the Procedure panel
-  bool colorbar = false;         // the Scene panel shows the von Mises colour bar
+  float display_width = -1.0f;   // [px]
   float display_height = -1.0f;  // [px]
   bool operator==(const PanelLayout&) const = default;
 };
 
-/// Draws the Procedure, Timing, Scene and Log panels in a column on the left, sized to their
-/// content; `layout` remembers what the column was laid out for (keep one per ImGui context).
-void draw_panels(const SessionStatus& status, const sim::Snapshot& snapshot,
-                 const render::DrawOptions& options, PanelLayout& layout);
+/// Draws Procedure, Timing, Scene, Log (left), Forces (right, under Controls) and the Axial and
+/// Sagittal slice views (bottom strip); `layout` remembers what they were laid out for (keep
+/// one per ImGui context).
+void draw_panels(const UiFrame& frame, const render::DrawOptions& options, PanelLayout& layout);
 
 /// What the user asked for in the Controls panel this frame.
 struct ControlRequests {
@@ -39,15 +75,48 @@ struct ControlRequests {
   bool step = false;            // Step clicked (one time step while paused)
   bool reset = false;           // Reset clicked
   bool frame_view = false;      // Frame clicked (fit the tissue box in the view)
+  std::optional<DriveMode> mode;               // a drive mode was picked
+  std::optional<render::CameraPreset> preset;  // a camera preset was picked
 };
 
-/// Draws the Controls panel: run state, Start/Pause, Step, Reset, real-time factor (simulated
-/// seconds per wall second), UI frame rate, and the 3D view options (edited in place).
-ControlRequests draw_controls(bool running, double real_time_factor, render::DrawOptions& options);
+/// Draws the Controls panel at the top of the right column: run state, Start/Pause, Step,
+/// Reset, drive mode with the manual keys, camera presets and the 3D view options (edited in
+/// place).
+ControlRequests draw_controls(const UiFrame& frame, render::DrawOptions& options);
+
+/// The manual-mode keys held this frame (the window maps W/S, arrows, Q/E onto these).
+struct ManualKeys {
+  bool insert = false, retract = false;       // W, S: along the needle axis
+  bool left = false, right = false;           // Left, Right arrows: -x, +x
+  bool forward = false, back = false;         // Up, Down arrows: +y, -y
+  bool rotate_ccw = false, rotate_cw = false; // Q, E: about the needle axis
+  bool any() const {
+    return insert || retract || left || right || forward || back || rotate_ccw || rotate_cw;
+  }
+};
+
+/// Speeds of the manual mode.
+struct ManualSpeeds {
+  double insertion = 0.005;  // along the axis [m/s]
+  double lateral = 0.002;    // across it [m/s]
+  double rotation = 1.5708;  // about it [rad/s] (90 degrees per second)
+};
+
+/// The base move for the keys held during `dt` seconds, for a needle along `axis` (unit);
+/// nullopt when no key is held.
+std::optional<Jog> manual_jog(const ManualKeys& keys, double dt, const Eigen::Vector3d& axis,
+                              const ManualSpeeds& speeds = {});
 
 /// Writes each marker's label next to its projected position on the 3D view (which covers the
 /// whole display, `camera` as drawn), with a shadow so it reads on any background.
 void draw_marker_labels(const std::vector<render::Marker>& markers,
                         const render::OrbitCamera& camera);
+
+/// Draws the von Mises colour bar (viridis, ticks in kPa) at the right edge of the free 3D
+/// area, when the cut face or the surface shows stress.
+void draw_colorbar(const UiLayout& layout, const render::DrawOptions& options);
+
+/// The pixel rectangle [min, max) of the colour bar's gradient for a layout (for tests).
+void colorbar_rect(const UiLayout& layout, ImVec2* min, ImVec2* max);
 
 }  // namespace acus::app

@@ -2,6 +2,8 @@
 # No OpenGL library is linked: every gl* call goes through the loader in gl_api.h.
 add_library(acus_render
   gl_api.cpp
+  colormap.cpp
+  section.cpp
   renderer.cpp
 )
 target_link_libraries(acus_render PUBLIC acus_sim)

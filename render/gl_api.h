@@ -45,6 +45,7 @@
   X(PFNGLGETUNIFORMLOCATIONPROC, GetUniformLocation)            \
   X(PFNGLUNIFORM1FPROC, Uniform1f)                              \
   X(PFNGLUNIFORM3FVPROC, Uniform3fv)                            \
+  X(PFNGLUNIFORM4FVPROC, Uniform4fv)                            \
   X(PFNGLUNIFORMMATRIX4FVPROC, UniformMatrix4fv)                \
   /* buffers and vertex arrays */                               \
   X(PFNGLGENVERTEXARRAYSPROC, GenVertexArrays)                  \

@@ -55,20 +55,25 @@ Eigen::Matrix4f OrbitCamera::projection(float aspect) const {
   p(0, 0) = t / std::max(aspect, 1e-6f);
   p(1, 1) = t;
   p(0, 2) = -shift_x;  // ndc_x += shift_x (clip w = -z_view)
+  p(1, 2) = -shift_y;  // ndc_y += shift_y
   p(2, 2) = -(f + n) / (f - n);
   p(2, 3) = -2.0f * f * n / (f - n);
   p(3, 2) = -1.0f;
   return p;
 }
 
-void OrbitCamera::frame_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, float aspect) {
+void OrbitCamera::frame_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, float aspect,
+                            float free_half_width, float free_half_height) {
   target = (0.5 * (lo + hi)).cast<float>();
   const float radius = std::max(0.5f * static_cast<float>((hi - lo).norm()), 1e-4f);
   // the smallest distance at which every corner projects inside the free part of the view
-  // (centred on shift_x, half-width 1 - |shift_x| in NDC), found by bisection: the projected
+  // (centred on the shifts, half-sizes 1 - |shift| in NDC), found by bisection: the projected
   // size shrinks monotonically with the distance for points around the target
   constexpr float kFill = 0.82f;  // fraction of the free half-width and half-height used
-  const float half_width = std::max(1.0f - std::abs(shift_x), 0.1f);
+  const float half_width =
+      std::max(free_half_width > 0.0f ? free_half_width : 1.0f - std::abs(shift_x), 0.05f);
+  const float half_height =
+      std::max(free_half_height > 0.0f ? free_half_height : 1.0f - std::abs(shift_y), 0.05f);
   const Eigen::Vector3f a = lo.cast<float>();
   const Eigen::Vector3f b = hi.cast<float>();
   auto fits = [&](float d) {
@@ -81,8 +86,8 @@ void OrbitCamera::frame_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi
       const Eigen::Vector4f clip = pv * corner.homogeneous();
       if (clip.w() <= 0.0f) return false;
       const float x = clip.x() / clip.w() - shift_x;
-      const float y = clip.y() / clip.w();
-      if (std::abs(x) > kFill * half_width || std::abs(y) > kFill) return false;
+      const float y = clip.y() / clip.w() - shift_y;
+      if (std::abs(x) > kFill * half_width || std::abs(y) > kFill * half_height) return false;
     }
     return true;
   };
@@ -124,6 +129,50 @@ std::optional<Eigen::Vector2f> OrbitCamera::project(const Eigen::Vector3f& p, in
   const Eigen::Vector2f ndc = clip.head<2>() / clip.w();
   return Eigen::Vector2f((0.5f * ndc.x() + 0.5f) * static_cast<float>(width),
                          (0.5f - 0.5f * ndc.y()) * static_cast<float>(height));
+}
+
+void apply_preset(OrbitCamera& camera, CameraPreset preset, const Eigen::Vector3f& needle_axis) {
+  constexpr float kDeg = std::numbers::pi_v<float> / 180.0f;
+  switch (preset) {
+    case CameraPreset::Front: camera.yaw = -90.0f * kDeg; camera.pitch = 12.0f * kDeg; break;
+    case CameraPreset::Side: camera.yaw = 0.0f; camera.pitch = 12.0f * kDeg; break;
+    case CameraPreset::Top: camera.yaw = -90.0f * kDeg; camera.pitch = 89.0f * kDeg; break;
+    case CameraPreset::Oblique: camera.yaw = 0.75f; camera.pitch = 0.55f; break;
+    case CameraPreset::Needle: {
+      // the eye behind the base: it looks along +axis, so it sits at -axis from the target
+      const Eigen::Vector3f back = -needle_axis.normalized();
+      camera.pitch = std::clamp(std::asin(std::clamp(back.z(), -1.0f, 1.0f)), -89.0f * kDeg,
+                                89.0f * kDeg);
+      camera.yaw = std::abs(back.x()) + std::abs(back.y()) > 1e-6f
+                       ? std::atan2(back.y(), back.x())
+                       : -90.0f * kDeg;  // straight down: keep world y up on the screen
+      break;
+    }
+  }
+}
+
+std::optional<Plane> cut_plane(const sim::Snapshot& snapshot, const OrbitCamera& camera,
+                               CutPlane cut) {
+  if (cut == CutPlane::Off) return std::nullopt;
+  const Eigen::Vector3f origin = snapshot.needle_base.translation().cast<float>();
+  Eigen::Vector3f axis = snapshot.needle_base.linear().col(2).cast<float>();
+  if (axis.squaredNorm() < 1e-12f) axis = -Eigen::Vector3f::UnitZ();
+  axis.normalize();
+  // the plane contains the axis; its normal is a chosen direction made orthogonal to the axis
+  Eigen::Vector3f want = Eigen::Vector3f::UnitX();
+  if (cut == CutPlane::Axial) want = Eigen::Vector3f::UnitY();
+  if (cut == CutPlane::Facing) want = camera.eye() - origin;
+  Eigen::Vector3f normal = want - want.dot(axis) * axis;
+  if (normal.squaredNorm() < 1e-10f) {  // along the axis: any orthogonal direction will do
+    normal = axis.cross(std::abs(axis.x()) < 0.9f ? Eigen::Vector3f::UnitX()
+                                                  : Eigen::Vector3f::UnitY());
+  }
+  Plane plane{origin, normal.normalized()};
+  if (plane.distance(camera.eye()) < 0.0f) plane.normal = -plane.normal;
+  // a hair towards the cut-away side, so that mesh faces lying exactly in the plane (a grid
+  // plane through the axis) are cut on one side only
+  plane.point += 1e-5f * plane.normal;
+  return plane;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -188,26 +237,6 @@ Eigen::Vector3f layer_color(const DrawOptions& options, const sim::SurfaceTopolo
                          std::pow(base.z(), power));
 }
 
-Eigen::Vector3f viridis(float t) {
-  // viridis sampled at 9 evenly spaced points (matplotlib's table), linearly interpolated
-  static const Eigen::Vector3f kStops[] = {
-      {0.267f, 0.005f, 0.329f}, {0.283f, 0.141f, 0.458f}, {0.254f, 0.265f, 0.530f},
-      {0.207f, 0.372f, 0.553f}, {0.164f, 0.471f, 0.558f}, {0.128f, 0.567f, 0.551f},
-      {0.135f, 0.659f, 0.518f}, {0.267f, 0.749f, 0.441f}, {0.478f, 0.821f, 0.318f},
-  };
-  static const Eigen::Vector3f kTop{0.993f, 0.906f, 0.144f};
-  constexpr int kN = static_cast<int>(std::size(kStops));
-  if (!(t > 0.0f)) return kStops[0];  // also catches NaN
-  if (t >= 1.0f) return kTop;
-  // kN stops on [0, 8/9], the top colour at 1
-  const float x = t * static_cast<float>(kN);
-  const int i = std::min(static_cast<int>(x), kN - 1);
-  const float w = x - static_cast<float>(i);
-  const Eigen::Vector3f& a = kStops[i];
-  const Eigen::Vector3f& b = (i + 1 < kN) ? kStops[i + 1] : kTop;
-  return (1.0f - w) * a + w * b;
-}
-
 // ---------------------------------------------------------------------------------------------
 // [SECTION] shaders and GL helpers
 
@@ -220,12 +249,15 @@ layout(location = 2) in vec3 a_color;
 uniform mat4 u_model;
 uniform mat4 u_view;
 uniform mat4 u_projection;
+uniform vec4 u_clip;  // world-space plane; the side where dot(u_clip, p) < 0 is clipped
 out vec3 v_position;  // view space
 out vec3 v_normal;    // view space
 out vec3 v_color;
 void main() {
   mat4 model_view = u_view * u_model;
-  vec4 p = model_view * vec4(a_position, 1.0);
+  vec4 world = u_model * vec4(a_position, 1.0);
+  gl_ClipDistance[0] = dot(u_clip, world);  // used only while GL_CLIP_DISTANCE0 is enabled
+  vec4 p = u_view * world;
   v_position = p.xyz;
   v_normal = mat3(model_view) * a_normal;  // models are scaled uniformly
   v_color = a_color;
@@ -243,8 +275,13 @@ uniform vec3 u_tint;
 uniform float u_alpha;
 uniform float u_specular;
 uniform float u_back_dim;
+uniform float u_unlit;  // 1: the vertex colour exactly (colour-mapped faces), 0: lit
 out vec4 frag_color;
 void main() {
+  if (u_unlit > 0.5) {
+    frag_color = vec4(v_color * u_tint, u_alpha);
+    return;
+  }
   vec3 n = normalize(v_normal);
   if (!gl_FrontFacing) n = -n;
   vec3 to_eye = normalize(-v_position);
@@ -493,10 +530,13 @@ Eigen::Vector3f orthogonal(const Eigen::Vector3f& t) {
 template <class RadiusAt>
 void build_tube(const std::vector<Eigen::Vector3f>& points, RadiusAt radius_at,
                 const Eigen::Vector3f& color, std::vector<Vertex>& vertices,
-                std::vector<uint32_t>& indices) {
+                std::vector<uint32_t>& indices, bool clear = true, bool tip_cone = true) {
   constexpr int kSides = 16;
-  vertices.clear();
-  indices.clear();
+  if (clear) {
+    vertices.clear();
+    indices.clear();
+  }
+  const auto first_vertex = static_cast<uint32_t>(vertices.size());
   // drop repeated points (zero-length segments have no direction)
   std::vector<Eigen::Vector3f> p;
   p.reserve(points.size());
@@ -514,7 +554,7 @@ void build_tube(const std::vector<Eigen::Vector3f>& points, RadiusAt radius_at,
   // the tip cone: its base ring sits a few radii back from the tip along the last segment
   const float tip_radius = radius_at(p[n - 1]);
   const float last = (p[n - 1] - p[n - 2]).norm();
-  const float cone = std::min(4.0f * tip_radius, 0.5f * last);
+  const float cone = tip_cone ? std::min(4.0f * tip_radius, 0.5f * last) : 0.0f;
   const Eigen::Vector3f cone_base = p[n - 1] - cone * tangent[n - 1];
 
   // rings: p[0] .. p[n-2], then the cone base; frames by parallel transport (no twisting)
@@ -548,8 +588,8 @@ void build_tube(const std::vector<Eigen::Vector3f>& points, RadiusAt radius_at,
     }
   }
   for (size_t r = 0; r + 1 < rings; ++r) {
-    const auto a = static_cast<uint32_t>(r * kSides);
-    const auto b = static_cast<uint32_t>((r + 1) * kSides);
+    const auto a = first_vertex + static_cast<uint32_t>(r * kSides);
+    const auto b = first_vertex + static_cast<uint32_t>((r + 1) * kSides);
     for (uint32_t k = 0; k < kSides; ++k) {
       const uint32_t k1 = (k + 1) % kSides;
       indices.insert(indices.end(), {a + k, a + k1, b + k, b + k, a + k1, b + k1});
@@ -590,6 +630,52 @@ void build_tube(const std::vector<Eigen::Vector3f>& points, RadiusAt radius_at,
   }
 }
 
+/// Appends a box with corners lo, hi in the frame `pose` (its 8 corners transformed), flat
+/// normals, one colour.
+void append_box(const Eigen::Isometry3f& pose, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi,
+                const Eigen::Vector3f& color, std::vector<Vertex>& vertices,
+                std::vector<uint32_t>& indices) {
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int side = 0; side < 2; ++side) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      Eigen::Vector3f n = Eigen::Vector3f::Zero();
+      n[axis] = side ? 1.0f : -1.0f;
+      const auto base = static_cast<uint32_t>(vertices.size());
+      for (int k = 0; k < 4; ++k) {
+        Eigen::Vector3f c;
+        c[axis] = side ? hi[axis] : lo[axis];
+        c[u] = (k == 1 || k == 2) ? hi[u] : lo[u];
+        c[v] = (k >= 2) ? hi[v] : lo[v];
+        vertices.push_back({pose * c, (pose.linear() * n).normalized(), color});
+      }
+      // (u, v) counter-clockwise about +axis; flip on the negative side
+      if (side) {
+        indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+      } else {
+        indices.insert(indices.end(), {base, base + 2, base + 1, base, base + 3, base + 2});
+      }
+    }
+  }
+}
+
+/// The needle driver (robot end-effector) as simple geometry in the needle base frame (z along
+/// the needle, origin at the base): a carriage block behind the base, a gripper clamping the
+/// needle hub, and a rail the carriage rides on.
+void build_driver(const Pose& base, std::vector<Vertex>& vertices, std::vector<uint32_t>& indices) {
+  vertices.clear();
+  indices.clear();
+  const Eigen::Isometry3f pose = base.cast<float>();
+  const Eigen::Vector3f body(0.36f, 0.42f, 0.52f), grip(0.55f, 0.60f, 0.66f),
+      rail(0.25f, 0.27f, 0.30f);
+  // gripper around the hub: 14 x 14 x 12 mm, its front face 2 mm past the base
+  append_box(pose, {-0.007f, -0.007f, -0.010f}, {0.007f, 0.007f, 0.002f}, grip, vertices, indices);
+  // carriage: 36 x 24 x 30 mm behind the gripper
+  append_box(pose, {-0.018f, -0.012f, -0.040f}, {0.018f, 0.012f, -0.010f}, body, vertices,
+             indices);
+  // rail beside the carriage along the axis, 110 mm of travel (seed 003's driver)
+  append_box(pose, {0.018f, -0.006f, -0.090f}, {0.026f, 0.006f, 0.020f}, rail, vertices, indices);
+}
+
 /// A unit UV sphere (normals = positions), white.
 void build_sphere(std::vector<Vertex>& vertices, std::vector<uint32_t>& indices) {
   constexpr int kStacks = 12;
@@ -623,11 +709,12 @@ struct Renderer::Impl {
   GLuint background = 0;
   struct {
     GLint model = -1, view = -1, projection = -1, tint = -1, alpha = -1, specular = -1,
-          back_dim = -1;
+          back_dim = -1, clip = -1, unlit = -1;
   } u;
   GLint u_top = -1, u_bottom = -1;
   GLuint empty_vao = 0;  // the background triangle has no attributes, but core GL needs a VAO
-  Mesh tissue, needle, sphere;
+  Mesh tissue, needle, sphere, cut, driver, paths;
+  Section section;  // the last cut face
 
   // multisampled target, resolved through a single-sampled one (a multisample blit straight
   // into the default framebuffer requires identical formats, which a window may not have)
@@ -732,6 +819,8 @@ std::unique_ptr<Renderer> Renderer::create(std::string* error) {
   impl->u.alpha = gl::GetUniformLocation(impl->lit, "u_alpha");
   impl->u.specular = gl::GetUniformLocation(impl->lit, "u_specular");
   impl->u.back_dim = gl::GetUniformLocation(impl->lit, "u_back_dim");
+  impl->u.clip = gl::GetUniformLocation(impl->lit, "u_clip");
+  impl->u.unlit = gl::GetUniformLocation(impl->lit, "u_unlit");
   impl->u_top = gl::GetUniformLocation(impl->background, "u_top");
   impl->u_bottom = gl::GetUniformLocation(impl->background, "u_bottom");
 
@@ -739,6 +828,9 @@ std::unique_ptr<Renderer> Renderer::create(std::string* error) {
   impl->tissue.create(false);
   impl->needle.create(true);
   impl->sphere.create(true);
+  impl->cut.create(false);
+  impl->driver.create(true);
+  impl->paths.create(true);
   std::vector<Vertex> v;
   std::vector<uint32_t> i;
   build_sphere(v, i);
@@ -752,14 +844,25 @@ Renderer::~Renderer() {
   r.tissue.destroy();
   r.needle.destroy();
   r.sphere.destroy();
+  r.cut.destroy();
+  r.driver.destroy();
+  r.paths.destroy();
   if (r.empty_vao != 0) gl::DeleteVertexArrays(1, &r.empty_vao);
   if (r.lit != 0) gl::DeleteProgram(r.lit);
   if (r.background != 0) gl::DeleteProgram(r.background);
 }
 
+const Section& Renderer::last_section() const { return impl_->section; }
+
 void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
                     const std::vector<Marker>& markers, const DrawOptions& options, int width,
                     int height) {
+  draw(snapshot, camera, markers, {}, options, width, height);
+}
+
+void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
+                    const std::vector<Marker>& markers, const std::vector<PathOverlay>& paths,
+                    const DrawOptions& options, int width, int height) {
   if (width <= 0 || height <= 0) return;
   Impl& r = *impl_;
 
@@ -795,6 +898,7 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
   gl::UniformMatrix4fv(r.u.view, 1, GL_FALSE, view.data());
   gl::UniformMatrix4fv(r.u.projection, 1, GL_FALSE, projection.data());
   gl::Uniform1f(r.u.back_dim, 0.55f);
+  gl::Uniform1f(r.u.unlit, 0.0f);
   r.set_model(Eigen::Matrix4f::Identity());
 
   // world size of one pixel at a point, for the minimum on-screen sizes
@@ -805,7 +909,7 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
     return std::max((p - eye).dot(forward), 1e-6f) * pixel_per_depth;
   };
 
-  // opaque first: needle and markers
+  // opaque first: needle, driver, paths and markers
   if (options.show_needle && snapshot.needle.size() >= 2) {
     const float radius = snapshot.needle_radius;
     const float min_half_pixels = 0.5f * options.needle_min_pixels;
@@ -817,12 +921,69 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
         Eigen::Vector3f(0.80f, 0.82f, 0.86f), r.vertices, r.indices);
     r.needle.upload(r.vertices, &r.indices, GL_STREAM_DRAW);
   }
+  const bool driver = options.show_driver && options.show_needle && snapshot.needle.size() >= 2;
+  if (driver) {
+    build_driver(snapshot.needle_base, r.vertices, r.indices);
+    r.driver.upload(r.vertices, &r.indices, GL_STREAM_DRAW);
+  }
+  // paths: dashes become separate tubes, all in one buffer
+  r.vertices.clear();
+  r.indices.clear();
+  std::vector<Eigen::Vector3f> piece;
+  for (const PathOverlay& path : paths) {
+    auto radius_at = [&](const Eigen::Vector3f& p) {
+      return std::max(path.radius, 0.5f * path.min_pixels * metres_per_pixel(p));
+    };
+    if (path.points.size() < 2) continue;
+    if (path.dash <= 0.0f) {
+      build_tube(path.points, radius_at, path.color, r.vertices, r.indices, false, false);
+      continue;
+    }
+    // walk the polyline, emitting every other dash-long piece
+    float along = 0.0f;
+    bool on = true;
+    piece.assign(1, path.points[0]);
+    for (size_t i = 1; i < path.points.size(); ++i) {
+      Eigen::Vector3f a = path.points[i - 1];
+      const Eigen::Vector3f b = path.points[i];
+      float left = (b - a).norm();
+      while (left > 0.0f) {
+        const float step = std::min(left, path.dash - along);
+        const Eigen::Vector3f c = a + (b - a).normalized() * step;
+        if (on) piece.push_back(c);
+        along += step;
+        left -= step;
+        a = c;
+        if (along >= path.dash - 1e-7f) {
+          if (on && piece.size() >= 2) {
+            build_tube(piece, radius_at, path.color, r.vertices, r.indices, false, false);
+          }
+          on = !on;
+          along = 0.0f;
+          piece.assign(1, c);
+        }
+      }
+    }
+    if (on && piece.size() >= 2) {
+      build_tube(piece, radius_at, path.color, r.vertices, r.indices, false, false);
+    }
+  }
+  r.paths.upload(r.vertices, &r.indices, GL_STREAM_DRAW);
+
   auto draw_instruments = [&](float alpha) {
     if (options.show_needle && snapshot.needle.size() >= 2) {
       r.set_model(Eigen::Matrix4f::Identity());
       r.set_material(Eigen::Vector3f::Ones(), alpha, 0.7f);
       r.needle.draw();
     }
+    if (driver) {
+      r.set_model(Eigen::Matrix4f::Identity());
+      r.set_material(Eigen::Vector3f::Ones(), alpha, 0.25f);
+      r.driver.draw();
+    }
+    r.set_model(Eigen::Matrix4f::Identity());
+    r.set_material(Eigen::Vector3f::Ones(), alpha, 0.2f);
+    r.paths.draw();
     if (options.show_markers) {
       for (const Marker& m : markers) {
         const float radius =
@@ -839,8 +1000,36 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
   };
   draw_instruments(1.0f);
 
-  // tissue last: translucent back faces, then front faces over them (exact for a convex block)
+  // tissue last: the cut face (opaque, unlit colour map), then the clipped surface:
+  // translucent back faces, then front faces over them (exact for a convex block)
+  r.section.vertices.clear();
+  r.section.polygons.clear();
   if (options.show_tissue && snapshot.topology && !snapshot.topology->triangles.empty()) {
+    const std::optional<Plane> plane = cut_plane(snapshot, camera, options.cut);
+    const bool clip = plane.has_value() && !snapshot.topology->tets.empty();
+    const float stress_scale = options.von_mises_max > 0.0f ? 1.0f / options.von_mises_max : 0.0f;
+    if (clip) {
+      cut_section(snapshot, *plane, r.section);
+      r.vertices.clear();
+      for (const SectionPolygon& poly : r.section.polygons) {
+        for (int k = 1; k + 1 < poly.count; ++k) {
+          for (int j : {0, k, k + 1}) {
+            const SectionVertex& v = r.section.vertices[static_cast<size_t>(poly.first + j)];
+            r.vertices.push_back({v.position, plane->normal, viridis(v.von_mises * stress_scale)});
+          }
+        }
+      }
+      r.cut.upload(r.vertices, nullptr, GL_STREAM_DRAW);
+      gl::Uniform1f(r.u.unlit, 1.0f);
+      r.set_material(Eigen::Vector3f::Ones(), 1.0f, 0.0f);
+      r.cut.draw();
+      gl::Uniform1f(r.u.unlit, 0.0f);
+      // keep the side away from the eye: dot(u_clip, p) = -distance(p)
+      const Eigen::Vector4f c(-plane->normal.x(), -plane->normal.y(), -plane->normal.z(),
+                              plane->normal.dot(plane->point));
+      gl::Uniform4fv(r.u.clip, 1, c.data());
+      gl::Enable(GL_CLIP_DISTANCE0);
+    }
     if (r.topology != snapshot.topology || r.topology_nodes != snapshot.nodes.size()) {
       r.topology = snapshot.topology;
       r.topology_nodes = snapshot.nodes.size();
@@ -863,6 +1052,7 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
       gl::Disable(GL_CULL_FACE);
       gl::Disable(GL_BLEND);
     }
+    if (clip) gl::Disable(GL_CLIP_DISTANCE0);
     // x-ray pass: the parts of needle and markers hidden by the tissue, drawn faintly over it
     // (the depth test passes only where the tissue is nearer than they are)
     if (options.occluded_opacity > 0.0f) {

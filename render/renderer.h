@@ -1,6 +1,7 @@
 #pragma once
-// render::Renderer: draws a sim::Snapshot (tissue surface, needle, fiducial markers) into the
-// current OpenGL 3.3 core context, which it does not create. GL calls go through gl_api.h, so
+// render::Renderer: draws a sim::Snapshot (tissue surface, cut face, needle, needle driver,
+// fiducial markers, path overlays) into the current OpenGL 3.3 core context, which it does not
+// create. GL calls go through gl_api.h, so
 // render::load_gl() must have succeeded for the context before a Renderer is created.
 //
 // Geometry is uploaded every frame (the tissue deforms every step); shaders and static meshes
@@ -12,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "render/colormap.h"
+#include "render/section.h"
 #include "sim/snapshot.h"
 
 namespace acus::render {
@@ -30,6 +33,7 @@ struct OrbitCamera {
   float distance = 0.25f;  // eye-to-target distance [m]
   float fov_y = 0.6f;      // vertical field of view [rad]
   float shift_x = 0.0f;    // horizontal lens shift of the view centre, in NDC units (-1..1)
+  float shift_y = 0.0f;    // vertical lens shift of the view centre, in NDC units (-1..1)
 
   /// Eye position [m].
   Eigen::Vector3f eye() const;
@@ -38,9 +42,11 @@ struct OrbitCamera {
   /// Perspective projection for a viewport of the given width/height ratio.
   Eigen::Matrix4f projection(float aspect) const;
   /// Aims at the centre of the axis-aligned box [lo, hi] [m] and sets the distance so the box
-  /// fills most of a viewport of width/height ratio `aspect` (the part right of the lens
-  /// shift), keeping yaw, pitch and shift_x.
-  void frame_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, float aspect);
+  /// fills most of a viewport of width/height ratio `aspect`: the part around the lens-shifted
+  /// centre with NDC half-sizes `half_width` x `half_height` (<= 0: 1 - |shift|), keeping yaw,
+  /// pitch and the shifts.
+  void frame_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, float aspect,
+                 float half_width = 0.0f, float half_height = 0.0f);
   /// Rotates the eye by `dyaw` and `dpitch` [rad]; the pitch is clamped to +-89 degrees.
   void orbit(float dyaw, float dpitch);
   /// Moves the target in the view plane by a mouse drag of (dx, dy) pixels (y down) in a
@@ -53,12 +59,43 @@ struct OrbitCamera {
   std::optional<Eigen::Vector2f> project(const Eigen::Vector3f& p, int width, int height) const;
 };
 
+/// Standard views: the eye looks along a world axis or along the needle.
+enum class CameraPreset {
+  Front,   // from -y towards +y (the xz plane faces the viewer), slightly from above
+  Side,    // from +x towards -x (the yz plane faces the viewer), slightly from above
+  Top,     // from above, looking down -z
+  Needle,  // along the needle axis from behind its base (a "bull's-eye" view)
+  Oblique, // the default three-quarter view
+};
+
+/// Sets the camera's yaw and pitch for `preset` (keeping target and distance); for Needle,
+/// `needle_axis` is the unit insertion direction.
+void apply_preset(OrbitCamera& camera, CameraPreset preset, const Eigen::Vector3f& needle_axis);
+
 /// A fiducial point drawn as a small shaded sphere.
 struct Marker {
   Eigen::Vector3f position = Eigen::Vector3f::Zero();  // [m]
   Eigen::Vector3f color = Eigen::Vector3f::Ones();     // RGB in [0, 1]
   float radius = 0.0015f;                              // sphere radius [m]
   std::string label;  // short name (E, T, N, B) for the UI to print; the renderer ignores it
+};
+
+/// Which plane through the needle axis cuts the tissue open.
+enum class CutPlane {
+  Off,
+  Sagittal,  // the plane through the axis spanned by it and world y (x = const for a vertical
+             // needle); the camera's side of it is cut away
+  Axial,     // the plane through the axis spanned by it and world x (y = const)
+  Facing,    // the plane through the axis that faces the camera most directly
+};
+
+/// A polyline overlay drawn as a tube at least `min_pixels` wide (planned path, tip trail).
+struct PathOverlay {
+  std::vector<Eigen::Vector3f> points;              // [m]
+  Eigen::Vector3f color = Eigen::Vector3f::Ones();  // RGB in [0, 1]
+  float radius = 0.0003f;                           // tube radius [m]
+  float min_pixels = 3.0f;                          // minimum on-screen width [px]
+  float dash = 0.0f;                                // dash length [m]; 0 = solid
 };
 
 /// What to draw and how; plain settings, defaults give the standard view.
@@ -69,6 +106,9 @@ struct DrawOptions {
   float occluded_opacity = 0.6f;   // needle and markers inside or behind the tissue are drawn
                                    // over it at this opacity (0 = hidden, as in reality)
   float von_mises_max = 20e3f;     // stress mapped to the top of the colormap [Pa]
+  bool von_mises_auto = true;      // the app sets von_mises_max from auto_stress_range()
+  CutPlane cut = CutPlane::Sagittal;  // the cut face shows the stress inside (von Mises)
+  bool show_driver = true;         // draw the needle driver (robot end-effector) at the base
   bool show_tissue = true;         // draw the tissue surface
   bool show_needle = true;         // draw the needle tube
   bool show_markers = true;        // draw the markers
@@ -88,8 +128,11 @@ Eigen::Vector3f layer_color(const std::string& name, int index);
 Eigen::Vector3f layer_color(const DrawOptions& options, const sim::SurfaceTopology& topology,
                             int index);
 
-/// The viridis colormap at t in [0, 1] (clamped), RGB in [0, 1].
-Eigen::Vector3f viridis(float t);
+/// The plane `options.cut` selects through the needle axis of `snapshot` (the base pose's z
+/// axis through its origin), oriented so that the camera's eye is on its positive side (the
+/// side that is cut away); nullopt when the cut is off.
+std::optional<Plane> cut_plane(const sim::Snapshot& snapshot, const OrbitCamera& camera,
+                               CutPlane cut);
 
 /// Draws snapshots into the current GL 3.3 core context.
 class Renderer {
@@ -106,6 +149,12 @@ class Renderer {
   /// framebuffer bound for drawing, covering `width` x `height` pixels from its origin.
   void draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
             const std::vector<Marker>& markers, const DrawOptions& options, int width, int height);
+  /// The same with path overlays (drawn like the needle: over the tissue faintly where hidden).
+  void draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
+            const std::vector<Marker>& markers, const std::vector<PathOverlay>& paths,
+            const DrawOptions& options, int width, int height);
+  /// The section the last draw() showed as its cut face (empty when the cut was off).
+  const Section& last_section() const;
 
  private:
   struct Impl;

@@ -24,6 +24,8 @@ std::shared_ptr<const SurfaceTopology> make_topology(const Model& m) {
     t->triangle_layer.push_back(m.mesh.tet_layer[tri.tet]);
   }
   t->boundary_triangles = static_cast<int>(t->triangles.size());
+  t->tets = m.mesh.tets;  // for cut planes and slice views (with their layers)
+  t->tet_layer = m.mesh.tet_layer;
   // inner interfaces (layer boundaries, inclusions) so a transparent view shows them
   for (const auto& tri : layer_interfaces(m.mesh)) {
     t->triangles.push_back(tri.v);

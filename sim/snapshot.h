@@ -22,6 +22,9 @@ struct SurfaceTopology {
   std::vector<std::string> layer_names;       // layer names, top first
   std::vector<double> layer_top_depth;        // depth of each layer's shallowest node [m]
   std::vector<double> layer_bottom_depth;     // depth of each layer's deepest node [m]
+  std::vector<std::array<int, 4>> tets;       // every tetrahedron (node indices), for cut
+                                              // planes and slices; layer: tet_layer
+  std::vector<int> tet_layer;                 // layer of each tetrahedron
 };
 
 /// Time spent in one named stage of the last step.

@@ -19,9 +19,11 @@ acus_test(sim_tests
   LIBS acus_sim)
 acus_test(devices_tests SOURCES devices/em_tracker_test.cpp LIBS acus_devices)
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
+acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
-  LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json)
+          app/ui_test.cpp app/session_test.cpp
+  LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 
 add_subdirectory(bench)

@@ -1,21 +1,19 @@
-// Screenshot test of the whole offscreen UI: `acus screenshot` renders the default scenario
-// through OSMesa, and the PNG is checked region by region against the colours the renderer and
-// ImGui's dark style are known to use. Colours are compared by chromaticity (r, g, b divided
-// by their sum), which Lambert shading (a multiplicative factor) leaves unchanged, so the checks
-// do not depend on exact lighting. Every region check has a negative control: the same
-// classifier must reject a region known to show something else, so a check cannot pass by
-// accepting everything.
-//
-// Layout (800 x 600): the panel column covers x in [10, 310]; the camera centres the tissue in
-// the free area to its right (x in [320, 800], centre x = 560). Had the tissue been drawn off
-// view or not at all, the central region would show the blue-grey background and the tissue
-// checks would find (almost) no tissue pixels; without the panels, the column would show the
-// tissue or background and neither dark window pixels nor white text.
+// Screenshot tests of the whole offscreen UI: `acus screenshot` renders a scenario through
+// OSMesa at 1280 x 720, and the PNG is checked for facts: where the tissue, needle and target
+// project (the camera is reproduced with the same layout and framing functions the app uses),
+// panel text in every column, the colour bar present and ordered, the slice views showing the
+// stress, and the cut face hotter under the indenter of bench-tissue.toml than far from it.
+// Colours are compared by chromaticity where lighting scales them, and by their distance to the
+// viridis map where they are colour-mapped (the cut face and slices are drawn unlit). Every
+// check has a negative control so it cannot pass by accepting everything. Finally the picture
+// of bench-tissue.toml at 2 s is compared with a stored reference (tests/app/data/README.md
+// says how to regenerate it).
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <opencv2/core.hpp>
@@ -24,6 +22,9 @@
 #include <vector>
 
 #include "app/scenario.h"
+#include "app/session.h"
+#include "app/ui.h"
+#include "render/colormap.h"
 #include "render/renderer.h"
 
 namespace {
@@ -33,14 +34,19 @@ namespace app = acus::app;
 namespace render = acus::render;
 namespace sim = acus::sim;
 
-constexpr int kWidth = 800;
-constexpr int kHeight = 600;
+constexpr int kWidth = 1280;
+constexpr int kHeight = 720;
 
 /// An axis-aligned pixel rectangle [x0, x1) x [y0, y1).
 struct Rect {
   int x0, y0, x1, y1;
   int area() const { return (x1 - x0) * (y1 - y0); }
 };
+
+Rect rect_of(ImVec2 a, ImVec2 b) {
+  return {static_cast<int>(a.x), static_cast<int>(a.y), static_cast<int>(b.x),
+          static_cast<int>(b.y)};
+}
 
 /// RGB in [0, 1] of an image pixel (the image is BGR, 8 bit).
 Eigen::Vector3f rgb_at(const cv::Mat& image, int x, int y) {
@@ -61,142 +67,285 @@ double fraction(const cv::Mat& image, const Rect& r, Pred pred) {
   return static_cast<double>(hits) / r.area();
 }
 
+/// A colour of the viridis map (within 8-bit rounding and blending at polygon edges).
+bool is_viridis(const Eigen::Vector3f& c) {
+  float d = 1.0f;
+  render::viridis_inverse(c, &d);
+  return d < 0.03f;
+}
+
+// ImGui's dark style: window background (0.06, 0.06, 0.06) at 94% opacity; white glyphs.
+bool is_window_background(const Eigen::Vector3f& c) { return c.maxCoeff() < 0.13f; }
+bool is_text(const Eigen::Vector3f& c) { return c.minCoeff() > 0.70f; }
+
+/// Mean viridis parameter of the colour-mapped pixels in a (2r+1)^2 window around p; -1 when
+/// fewer than half of them are colour-mapped.
+float mean_stress_t(const cv::Mat& image, const Eigen::Vector2f& p, int r) {
+  double sum = 0.0;
+  int n = 0, total = 0;
+  for (int y = static_cast<int>(p.y()) - r; y <= static_cast<int>(p.y()) + r; ++y) {
+    for (int x = static_cast<int>(p.x()) - r; x <= static_cast<int>(p.x()) + r; ++x) {
+      ++total;
+      float d = 1.0f;
+      const float t = render::viridis_inverse(rgb_at(image, x, y), &d);
+      if (d < 0.03f) {
+        sum += t;
+        ++n;
+      }
+    }
+  }
+  return 2 * n >= total ? static_cast<float>(sum / n) : -1.0f;
+}
+
+/// Runs `acus screenshot` and reads the PNG; empty on failure.
+cv::Mat screenshot(const std::string& scenario, double seconds, const fs::path& out) {
+  const std::string cmd = std::string("'") + ACUS_BINARY + "' screenshot '" + scenario +
+                          "' --out '" + out.string() + "' --width " + std::to_string(kWidth) +
+                          " --height " + std::to_string(kHeight) + " --seconds " +
+                          std::to_string(seconds) + " >/dev/null";
+  const int status = std::system(cmd.c_str());
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) return {};
+  return cv::imread(out.string(), cv::IMREAD_COLOR);
+}
+
+/// The camera `acus screenshot` uses for a scenario (framing depends only on the rest box).
+render::OrbitCamera screenshot_camera(const app::Scenario& scenario) {
+  std::string error;
+  auto session = app::Session::create(scenario, &error);
+  EXPECT_TRUE(session) << error;
+  render::OrbitCamera camera;
+  if (session) app::frame_tissue(app::compute_layout(kWidth, kHeight), session->snapshot(), camera);
+  return camera;
+}
+
+Eigen::Vector2f project(const render::OrbitCamera& camera, const Eigen::Vector3d& p) {
+  const auto q = camera.project(p.cast<float>(), kWidth, kHeight);
+  EXPECT_TRUE(q);
+  return q ? *q : Eigen::Vector2f(-1.0f, -1.0f);
+}
+
 class Screenshot : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    const std::string scenario = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/default.toml";
-    path_ =
-        fs::temp_directory_path() / ("acus_screenshot_test_" + std::to_string(::getpid()) + ".png");
-    const std::string cmd = std::string("'") + ACUS_BINARY + "' screenshot '" + scenario +
-                            "' --out '" + path_.string() + "' --width " + std::to_string(kWidth) +
-                            " --height " + std::to_string(kHeight) + " --seconds 1 >/dev/null";
-    const int status = std::system(cmd.c_str());
-    exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    image_ = cv::imread(path_.string(), cv::IMREAD_COLOR);
-
-    // the colours the renderer uses for this scenario's layers and background
-    app::ScenarioLoad load = app::load_scenario(scenario);
-    if (load.ok()) {
-      sim::SurfaceTopology topology;
-      for (const auto& layer : load.scenario->model.layers) {
-        topology.layer_names.push_back(layer.name);
-      }
-      const render::DrawOptions options;
-      for (int l = 0; l < static_cast<int>(topology.layer_names.size()); ++l) {
-        layer_chroma_.push_back(chroma(render::layer_color(options, topology, l)));
-      }
-      background_top_ = options.background_top;
-      background_bottom_ = options.background_bottom;
-    }
+    const fs::path dir = fs::temp_directory_path();
+    const std::string pid = std::to_string(::getpid());
+    default_path_ = dir / ("acus_screenshot_default_" + pid + ".png");
+    bench_path_ = dir / ("acus_screenshot_bench_" + pid + ".png");
+    default_scenario_ = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/default.toml";
+    bench_scenario_ = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/bench-tissue.toml";
+    default_ = screenshot(default_scenario_, 1.0, default_path_);
+    bench_ = screenshot(bench_scenario_, 2.0, bench_path_);
   }
   static void TearDownTestSuite() {
     std::error_code ignored;
-    fs::remove(path_, ignored);
-  }
-  void SetUp() override {
-    ASSERT_EQ(exit_code_, 0) << "acus screenshot failed";
-    ASSERT_FALSE(image_.empty()) << "cannot read " << path_;
-    ASSERT_FALSE(layer_chroma_.empty()) << "cannot load the default scenario";
+    fs::remove(default_path_, ignored);
+    fs::remove(bench_path_, ignored);
   }
 
-  // Index of the layer whose colour matches `c` (bright enough to judge, chromaticity within
-  // `tolerance` of the layer's), or -1.
-  static int layer_of(const Eigen::Vector3f& c, float tolerance = 0.035f) {
-    if (c.maxCoeff() < 0.12f) return -1;  // too dark to tell a hue
-    const Eigen::Vector3f k = chroma(c);
+  static inline fs::path default_path_, bench_path_;
+  static inline std::string default_scenario_, bench_scenario_;
+  static inline cv::Mat default_, bench_;
+};
+
+TEST_F(Screenshot, TissueNeedleTargetAndLayersWhereTheyProject) {
+  ASSERT_FALSE(default_.empty()) << "acus screenshot failed for " << default_scenario_;
+  ASSERT_EQ(default_.cols, kWidth);
+  ASSERT_EQ(default_.rows, kHeight);
+  const app::ScenarioLoad load = app::load_scenario(default_scenario_);
+  ASSERT_TRUE(load.ok()) << load.error;
+  const app::Scenario& sc = *load.scenario;
+  const render::OrbitCamera camera = screenshot_camera(sc);
+
+  // layer colours (by chromaticity) and the colour-mapped cut face make up the tissue
+  sim::SurfaceTopology topology;
+  for (const auto& layer : sc.model.layers) topology.layer_names.push_back(layer.name);
+  const render::DrawOptions options;
+  std::vector<Eigen::Vector3f> layer_chroma;
+  for (int l = 0; l < static_cast<int>(topology.layer_names.size()); ++l) {
+    layer_chroma.push_back(chroma(render::layer_color(options, topology, l)));
+  }
+  auto layer_of = [&](const Eigen::Vector3f& c) {
+    if (c.maxCoeff() < 0.12f) return -1;
     int best = -1;
-    float best_distance = tolerance;
-    for (size_t l = 0; l < layer_chroma_.size(); ++l) {
-      const float d = (k - layer_chroma_[l]).norm();
-      if (d < best_distance) {
-        best_distance = d;
+    float best_d = 0.035f;
+    for (size_t l = 0; l < layer_chroma.size(); ++l) {
+      const float d = (chroma(c) - layer_chroma[l]).norm();
+      if (d < best_d) {
+        best_d = d;
         best = static_cast<int>(l);
       }
     }
     return best;
-  }
-  static bool is_tissue(const Eigen::Vector3f& c) { return layer_of(c) >= 0; }
+  };
+  auto is_tissue = [&](const Eigen::Vector3f& c) { return layer_of(c) >= 0 || is_viridis(c); };
 
-  static inline fs::path path_;
-  static inline int exit_code_ = -1;
-  static inline cv::Mat image_;
-  static inline std::vector<Eigen::Vector3f> layer_chroma_;
-  static inline Eigen::Vector3f background_top_, background_bottom_;
-};
-
-// ImGui's dark style (ImGui::StyleColorsDark): window background (0.06, 0.06, 0.06) at 94%
-// opacity, title bars (0.04, 0.04, 0.04) or, for the focused window, (0.16, 0.29, 0.48).
-bool is_window_background(const Eigen::Vector3f& c) { return c.maxCoeff() < 0.13f; }
-bool is_title_bar(const Eigen::Vector3f& c) {
-  const Eigen::Vector3f active(0.16f, 0.29f, 0.48f);
-  return c.maxCoeff() < 0.10f || (c - active).cwiseAbs().maxCoeff() < 0.05f;
-}
-bool is_text(const Eigen::Vector3f& c) { return c.minCoeff() > 0.70f; }  // white glyphs
-
-// One test (one render, ~seconds with the FE step) with a section per region.
-TEST_F(Screenshot, ShowsTissueLayersPanelsAndBackground) {
-  ASSERT_EQ(image_.cols, kWidth);
-  ASSERT_EQ(image_.rows, kHeight);
-
-  // the tissue fills the centre of the free area right of the panels
+  const app::UiLayout layout = app::compute_layout(kWidth, kHeight);
   {
-    SCOPED_TRACE("tissue");
-    const Rect centre{500, 240, 620, 360};
-    EXPECT_GT(fraction(image_, centre, is_tissue), 0.8) << "the tissue block is not in view";
-    // negative controls: background and panels are not mistaken for tissue
-    EXPECT_LT(fraction(image_, Rect{760, 0, 800, 30}, is_tissue), 0.02);
-    EXPECT_LT(fraction(image_, Rect{20, 40, 300, 180}, is_tissue), 0.02);
+    SCOPED_TRACE("tissue at the projected centre of the block");
+    const Eigen::Vector2f c = project(camera, Eigen::Vector3d(0.0, 0.0, -0.025));
+    const Rect centre{static_cast<int>(c.x()) - 30, static_cast<int>(c.y()) - 30,
+                      static_cast<int>(c.x()) + 30, static_cast<int>(c.y()) + 30};
+    EXPECT_GT(fraction(default_, centre, is_tissue), 0.85);
+    // negative control: the background above the block is not tissue
+    const Rect sky{static_cast<int>(layout.view_min.x) + 10, 5, static_cast<int>(layout.view_min.x) + 80, 60};
+    EXPECT_LT(fraction(default_, sky, is_tissue), 0.02);
   }
-
-  // every layer covers a good share of the free area, told apart by its colour
   {
-    SCOPED_TRACE("layers");
-    const Rect view{320, 0, kWidth, kHeight};
-    std::vector<int> count(layer_chroma_.size(), 0);
+    SCOPED_TRACE("every layer shows on the outer surface");
+    const Rect view = rect_of(layout.view_min, layout.view_max);
+    std::vector<int> count(layer_chroma.size(), 0);
     for (int y = view.y0; y < view.y1; ++y) {
       for (int x = view.x0; x < view.x1; ++x) {
-        const int l = layer_of(rgb_at(image_, x, y));
+        const int l = layer_of(rgb_at(default_, x, y));
         if (l >= 0) ++count[static_cast<size_t>(l)];
       }
     }
     for (size_t l = 0; l < count.size(); ++l) {
-      EXPECT_GT(count[l], view.area() / 50) << "layer " << l << " is (almost) not visible";
+      EXPECT_GT(count[l], view.area() / 100) << "layer " << l << " is (almost) not visible";
     }
   }
-
-  // the panel column: the Procedure title bar, a dark body with white text, text in every panel
   {
-    SCOPED_TRACE("panels");
-    const Rect title{14, 12, 306, 27};
-    const Rect body{14, 34, 306, 180};
-    EXPECT_GT(fraction(image_, title, is_title_bar), 0.6) << "no title bar at the top left";
-    const double text = fraction(image_, body, is_text);
-    EXPECT_GT(fraction(image_, body, is_window_background), 0.6) << "no window background";
-    EXPECT_GT(text, 0.02) << "no text in the Procedure panel";
-    EXPECT_LT(text, 0.4) << "the Procedure panel is not a dark window with text";
-    // bands down the column (Procedure, Timing, Scene, Log at the current layout; as panels
-    // grow the bands may fall in another panel, which has text too)
-    for (const Rect r : {Rect{14, 40, 306, 170}, Rect{14, 230, 306, 290}, Rect{14, 400, 306, 460},
-                         Rect{14, 530, 306, 590}}) {
-      EXPECT_GT(fraction(image_, r, is_text), 0.005) << "no text at y " << r.y0 << ".." << r.y1;
+    SCOPED_TRACE("the needle where it projects, above the tissue");
+    // at 1 s the tip is 5 mm above the entry; 20 mm above it the shaft is in the air
+    auto needle_grey = [](const Eigen::Vector3f& c) {
+      return c.minCoeff() > 0.45f && c.maxCoeff() - c.minCoeff() < 0.12f;
+    };
+    const Eigen::Vector2f on = project(camera, sc.procedure.entry_point + Eigen::Vector3d(0, 0, 0.02));
+    const Rect shaft{static_cast<int>(on.x()) - 2, static_cast<int>(on.y()) - 2,
+                     static_cast<int>(on.x()) + 3, static_cast<int>(on.y()) + 3};
+    EXPECT_GT(fraction(default_, shaft, needle_grey), 0.3);
+    const Eigen::Vector2f off =
+        project(camera, sc.procedure.entry_point + Eigen::Vector3d(0.012, -0.012, 0.02));
+    const Rect air{static_cast<int>(off.x()) - 2, static_cast<int>(off.y()) - 2,
+                   static_cast<int>(off.x()) + 3, static_cast<int>(off.y()) + 3};
+    EXPECT_LT(fraction(default_, air, needle_grey), 0.05);
+  }
+  {
+    SCOPED_TRACE("the target marker where the target projects");
+    ASSERT_FALSE(sc.targets.empty());
+    auto magenta = [](const Eigen::Vector3f& c) {
+      return c.x() > c.y() + 0.3f && c.z() > c.y() + 0.2f;
+    };
+    const Eigen::Vector2f t = project(camera, sc.targets.front().position);
+    const Rect at{static_cast<int>(t.x()) - 2, static_cast<int>(t.y()) - 2,
+                  static_cast<int>(t.x()) + 3, static_cast<int>(t.y()) + 3};
+    EXPECT_GT(fraction(default_, at, magenta), 0.5);
+    const Eigen::Vector2f below = project(camera, sc.targets.front().position + Eigen::Vector3d(0, 0, -0.008));
+    const Rect not_at{static_cast<int>(below.x()) - 2, static_cast<int>(below.y()) - 2,
+                      static_cast<int>(below.x()) + 3, static_cast<int>(below.y()) + 3};
+    EXPECT_LT(fraction(default_, not_at, magenta), 0.1);
+  }
+}
+
+TEST_F(Screenshot, PanelsColourBarAndSliceViews) {
+  ASSERT_FALSE(default_.empty()) << "acus screenshot failed for " << default_scenario_;
+  const app::UiLayout l = app::compute_layout(kWidth, kHeight);
+  {
+    SCOPED_TRACE("text in both columns and under the slice titles");
+    // bands: Procedure, Timing, Scene (left); Controls, Forces (right)
+    const int lx0 = static_cast<int>(l.left_min.x) + 4, lx1 = static_cast<int>(l.left_max.x) - 4;
+    const int rx0 = static_cast<int>(l.right_min.x) + 4, rx1 = static_cast<int>(l.right_max.x) - 4;
+    for (const Rect r : {Rect{lx0, 30, lx1, 200}, Rect{lx0, 260, lx1, 420}, Rect{lx0, 480, lx1, 560},
+                         Rect{rx0, 30, rx1, 300}, Rect{rx0, 360, rx1, 420}}) {
+      EXPECT_GT(fraction(default_, r, is_text), 0.01) << "no text at " << r.x0 << ", " << r.y0;
+      EXPECT_GT(fraction(default_, r, is_window_background), 0.4) << "no panel at " << r.x0
+                                                                   << ", " << r.y0;
     }
-    // negative control: the background right of the tissue is neither window nor text
-    const Rect corner{760, 0, 800, 30};
-    EXPECT_LT(fraction(image_, corner, is_window_background), 0.02);
-    EXPECT_LT(fraction(image_, corner, is_text), 0.02);
+    const Rect title{static_cast<int>(l.strip_min.x) + 20, static_cast<int>(l.strip_min.y) + 2,
+                     static_cast<int>(l.strip_min.x) + 160, static_cast<int>(l.strip_min.y) + 16};
+    EXPECT_GT(fraction(default_, title, is_text), 0.05) << "no slice view title";
+    // negative control: the sky of the 3D view is neither panel nor text
+    const Rect sky{static_cast<int>(l.view_min.x) + 10, 5, static_cast<int>(l.view_min.x) + 80, 60};
+    EXPECT_LT(fraction(default_, sky, is_text), 0.01);
+    EXPECT_LT(fraction(default_, sky, is_window_background), 0.01);
   }
-
-  // the right-hand corners show the gradient's top and bottom colours (8-bit rounding)
   {
-    SCOPED_TRACE("background");
-    const Eigen::Vector3f top = rgb_at(image_, kWidth - 3, 1);
-    const Eigen::Vector3f bottom = rgb_at(image_, kWidth - 3, kHeight - 2);
-    EXPECT_LT((top - background_top_).cwiseAbs().maxCoeff(), 0.03f)
-        << "top right is " << (255.0f * top).transpose();
-    EXPECT_LT((bottom - background_bottom_).cwiseAbs().maxCoeff(), 0.03f)
-        << "bottom right is " << (255.0f * bottom).transpose();
-    EXPECT_GT(bottom.sum(), 0.2f) << "the background is black";
+    SCOPED_TRACE("colour bar: viridis from the top (high) to the bottom (low), monotone");
+    ImVec2 a, b;
+    app::colorbar_rect(l, &a, &b);
+    const int x = static_cast<int>(0.5f * (a.x + b.x));
+    float last = 2.0f;
+    int mapped = 0, rows = 0;
+    for (int y = static_cast<int>(a.y) + 2; y < static_cast<int>(b.y) - 2; ++y, ++rows) {
+      float d = 1.0f;
+      const float t = render::viridis_inverse(rgb_at(default_, x, y), &d);
+      if (d > 0.03f) continue;
+      ++mapped;
+      EXPECT_LE(t, last + 0.01f) << "the bar is not ordered at y " << y;
+      last = t;
+    }
+    EXPECT_GT(mapped, rows * 9 / 10) << "the bar is not a viridis gradient";
+    float d = 1.0f;
+    EXPECT_GT(render::viridis_inverse(rgb_at(default_, x, static_cast<int>(a.y) + 2), &d), 0.95f);
+    EXPECT_LT(render::viridis_inverse(rgb_at(default_, x, static_cast<int>(b.y) - 3), &d), 0.05f);
+    // tick labels beside it
+    const Rect labels{static_cast<int>(b.x) + 5, static_cast<int>(a.y) - 8, static_cast<int>(b.x) + 40,
+                      static_cast<int>(b.y) + 8};
+    EXPECT_GT(fraction(default_, labels, is_text), 0.02);
+    // negative control: the same column well left of the bar is no gradient
+    EXPECT_LT(fraction(default_, Rect{x - 90, static_cast<int>(a.y), x - 89, static_cast<int>(b.y)},
+                       is_viridis),
+              0.5);
   }
+  {
+    SCOPED_TRACE("slice views show the stress on the section");
+    const float mid = 0.5f * (l.strip_min.x + l.strip_max.x);
+    const float cy = 0.5f * (l.strip_min.y + l.strip_max.y) + 20.0f;
+    for (float cx : {0.5f * (l.strip_min.x + mid), 0.5f * (mid + l.strip_max.x)}) {
+      const Rect picture{static_cast<int>(cx) - 50, static_cast<int>(cy) - 30,
+                         static_cast<int>(cx) + 50, static_cast<int>(cy) + 60};
+      EXPECT_GT(fraction(default_, picture, is_viridis), 0.6) << "no section at x " << cx;
+    }
+    // negative control: the Forces plots are not colour-mapped
+    const Rect forces{static_cast<int>(l.right_min.x) + 60, 450, static_cast<int>(l.right_max.x) - 20,
+                      500};
+    EXPECT_LT(fraction(default_, forces, is_viridis), 0.05);
+  }
+}
+
+TEST_F(Screenshot, CutFaceIsHotterUnderTheIndenterThanFarFromIt) {
+  ASSERT_FALSE(bench_.empty()) << "acus screenshot failed for " << bench_scenario_;
+  const app::ScenarioLoad load = app::load_scenario(bench_scenario_);
+  ASSERT_TRUE(load.ok()) << load.error;
+  const render::OrbitCamera camera = screenshot_camera(*load.scenario);
+  // the indenter pushes |x|, |y| < 6 mm of the top down by 3 mm at 2 s; the sagittal cut x = 0
+  // passes through it (4 mm beside the axis, off the planned-path overlay)
+  const float near = mean_stress_t(bench_, project(camera, Eigen::Vector3d(0.0, 0.004, -0.009)), 3);
+  const float far = mean_stress_t(bench_, project(camera, Eigen::Vector3d(0.0, -0.026, -0.036)), 3);
+  ASSERT_GE(near, 0.0f) << "no colour-mapped cut face under the indenter";
+  ASSERT_GE(far, 0.0f) << "no colour-mapped cut face far from the indenter";
+  EXPECT_GT(near, 0.6f);
+  EXPECT_LT(far, 0.3f);
+  // negative control: the outer surface (layer colour) is not read as stress
+  const Eigen::Vector2f side = project(camera, Eigen::Vector3d(-0.016, 0.032, -0.02));
+  EXPECT_LT(mean_stress_t(bench_, side, 3), 0.0f);
+}
+
+TEST_F(Screenshot, MatchesTheReferenceImage) {
+  ASSERT_FALSE(bench_.empty()) << "acus screenshot failed for " << bench_scenario_;
+  const std::string ref_path = std::string(ACUS_SOURCE_DIR) + "/tests/app/data/bench-tissue-2s.png";
+  const cv::Mat ref = cv::imread(ref_path, cv::IMREAD_COLOR);
+  ASSERT_FALSE(ref.empty()) << "no reference image " << ref_path;
+  ASSERT_EQ(ref.size(), bench_.size());
+  // pixels off by more than 16/255 in any channel: at most 1%
+  int off = 0;
+  for (int y = 0; y < ref.rows; ++y) {
+    for (int x = 0; x < ref.cols; ++x) {
+      const cv::Vec3b a = ref.at<cv::Vec3b>(y, x), b = bench_.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) {
+        if (std::abs(static_cast<int>(a[c]) - static_cast<int>(b[c])) > 16) {
+          ++off;
+          break;
+        }
+      }
+    }
+  }
+  const double share = static_cast<double>(off) / (ref.rows * ref.cols);
+  std::printf("%d pixels (%.3f%%) differ from the reference by more than 16/255\n", off,
+              100.0 * share);
+  EXPECT_LE(share, 0.01) << off << " pixels differ from " << ref_path
+                         << " (regenerate it as tests/app/data/README.md says if the change is "
+                            "intended)";
 }
 
 }  // namespace

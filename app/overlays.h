@@ -1,0 +1,24 @@
+#pragma once
+// The session's fiducials and paths as render primitives, shared by the 3D view and the slice
+// views: needle base B, entry point E, tip history N1..Nk, current tip N, targets T; the planned
+// path (entry to target) and the tip trail.
+
+#include <vector>
+
+#include "app/scenario.h"
+#include "app/session.h"
+#include "render/renderer.h"
+
+namespace acus::app {
+
+/// The fiducials as markers: E, every target (named as in the scenario), the tip history N1..Nk
+/// (status.tip_history), the current tip N and the needle base B.
+std::vector<render::Marker> session_markers(const Scenario& scenario, const SessionStatus& status,
+                                            const sim::Snapshot& snapshot);
+
+/// The overlays as paths: the planned path from the entry point to the first target (dashed;
+/// along the procedure's direction to its depth without a target) and the tip trail.
+std::vector<render::PathOverlay> session_paths(const Scenario& scenario,
+                                               const SessionStatus& status);
+
+}  // namespace acus::app
