@@ -117,6 +117,12 @@ UiFrame frame_of(const Session& session) {
 int write_screenshot(Session& session, int width, int height, const std::string& png_path,
                      std::string* error, const render::DrawOptions* options,
                      const render::OrbitCamera* camera) {
+  return write_ui_png(frame_of(session), width, height, png_path, error, options, camera);
+}
+
+int write_ui_png(const UiFrame& f, int width, int height, const std::string& png_path,
+                 std::string* error, const render::DrawOptions* options,
+                 const render::OrbitCamera* camera) {
   auto context = OffscreenContext::create(width, height, error);
   if (!context) return 1;
   auto renderer = make_renderer(&OffscreenContext::get_proc, error);
@@ -135,10 +141,8 @@ int write_screenshot(Session& session, int width, int height, const std::string&
   if (camera) {
     v.camera = *camera;
   } else {
-    frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), session.snapshot(),
-                 v.camera);
+    frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), *f.snapshot, v.camera);
   }
-  const UiFrame f = frame_of(session);
   std::vector<render::Marker> markers;
   std::vector<render::PathOverlay> paths;
   // ImGui sizes tables and auto-fitted content over the first frames: draw a few, keep the last
@@ -148,7 +152,7 @@ int write_screenshot(Session& session, int width, int height, const std::string&
     ImGui::NewFrame();
     build_frame(f, v, markers, paths);
     if (frame + 1 < kFrames) continue;
-    draw_frame(*renderer, session.snapshot(), v, markers, paths, width, height);
+    draw_frame(*renderer, *f.snapshot, v, markers, paths, width, height);
   }
 
   std::vector<uint8_t> rgba = context->read_rgba();

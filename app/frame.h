@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "app/session.h"
+#include "app/ui.h"
 #include "render/renderer.h"
 
 namespace acus::app {
@@ -18,6 +19,12 @@ namespace acus::app {
 int write_screenshot(Session& session, int width, int height, const std::string& png_path,
                      std::string* error, const render::DrawOptions* options = nullptr,
                      const render::OrbitCamera* camera = nullptr);
+
+/// The same for any state (a recorded or made-up one, as the UI tests do): the panels show
+/// `frame` (status, snapshot and scenario must be set), the 3D view its snapshot.
+int write_ui_png(const UiFrame& frame, int width, int height, const std::string& png_path,
+                 std::string* error, const render::DrawOptions* options = nullptr,
+                 const render::OrbitCamera* camera = nullptr);
 
 /// Renders `frames` whole-UI frames (3D view and panels) of the session's current state into an
 /// offscreen width x height buffer and records the wall time of each, GPU work included

@@ -16,7 +16,9 @@ std::vector<render::Marker> session_markers(const Scenario& sc, const SessionSta
     add(t.position, {0.95f, 0.25f, 0.70f}, 0.0015f, t.name.empty() ? "T" : t.name);
   }
   for (size_t i = 0; i < status.tip_history.size(); ++i) {
-    add(status.tip_history[i], {0.95f, 0.60f, 0.20f}, 0.0006f, "N" + std::to_string(i + 1));
+    std::string label = "N";  // appended: "N" + to_string() trips GCC 12's -Wrestrict
+    label.append(std::to_string(i + 1));
+    add(status.tip_history[i], {0.95f, 0.60f, 0.20f}, 0.0006f, label);
   }
   add(s.needle_tip, {1.0f, 0.85f, 0.20f}, 0.0008f, "N");
   add(s.needle_base.translation(), {0.35f, 0.60f, 1.0f}, 0.0020f, "B");

@@ -9,14 +9,26 @@
 
 namespace acus::app {
 
+namespace {
+
+// "path:line" or "path" when the line is unknown. (Appending, not `":" + std::to_string(n)`:
+// GCC 12 at -O3 warns falsely (-Wrestrict) about a literal plus a temporary string.)
+std::string where(const std::string& path, int line) {
+  std::string s = path;
+  if (line > 0) s.append(":").append(std::to_string(line));
+  return s;
+}
+
+}  // namespace
+
 std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* error) {
   sim::ModelBuild build = sim::build_model(scenario.model);
   if (!build.model && build.bad_probe >= 0) {
     if (error) {
       const size_t i = static_cast<size_t>(build.bad_probe);
       const int line = i < scenario.probe_lines.size() ? scenario.probe_lines[i] : 0;
-      *error = scenario.path + (line > 0 ? ":" + std::to_string(line) : std::string()) +
-               ": probes[" + std::to_string(i) + "]: " + build.errors[0];
+      *error = where(scenario.path, line) + ": probes[" + std::to_string(i) + "]: " +
+               build.errors[0];
     }
     return nullptr;
   }
@@ -24,8 +36,8 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
     if (error) {
       const size_t i = static_cast<size_t>(build.bad_prescribed);
       const int line = i < scenario.prescribed_lines.size() ? scenario.prescribed_lines[i] : 0;
-      *error = scenario.path + (line > 0 ? ":" + std::to_string(line) : std::string()) +
-               ": phantom.prescribed[" + std::to_string(i) + "] selects no node";
+      *error = where(scenario.path, line) + ": phantom.prescribed[" + std::to_string(i) +
+               "] selects no node";
     }
     return nullptr;
   }

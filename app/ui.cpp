@@ -131,7 +131,9 @@ void procedure_panel(const UiFrame& f) {
                                                       : status.scenario_name.c_str());
   ImGui::Separator();
   const auto& a = status.assistance;
-  if (ImGui::BeginTable("procedure", 2, ImGuiTableFlags_SizingStretchProp)) {
+  if (ImGui::BeginTable("procedure", 2, ImGuiTableFlags_SizingFixedFit)) {
+    ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 140.0f);
+    ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
     row("time, step", "%.2f s, %lld", status.time, static_cast<long long>(status.step));
     row("drive", "%s", status.mode == DriveMode::Manual ? "manual (keyboard)" : "demo (scripted)");
     row("insertion depth", "%.1f mm", units::to_mm(status.insertion_depth));
@@ -150,8 +152,7 @@ void procedure_panel(const UiFrame& f) {
       row_missing("last event", "none yet");
     } else {
       const sim::SimEvent& e = s.events.back();
-      row("last event", "%s %s %.1f mm", e.kind.c_str(), e.layer_name.c_str(),
-          units::to_mm(e.depth_m));
+      row("last event", "%s at %.1f mm", e.kind.c_str(), units::to_mm(e.depth_m));
     }
     ImGui::EndTable();
   }
@@ -335,13 +336,19 @@ void plot(ImDrawList* draw, ImVec2 p0, ImVec2 p1, const std::vector<Series>& ser
   std::snprintf(text, sizeof(text), "%g %s", static_cast<double>(x_max), x_unit);
   draw->AddText(ImVec2(b.x - ImGui::CalcTextSize(text).x, b.y + 1.0f), label, text);
   draw->PushClipRect(a, b, true);
+  // puncture marks: dashed verticals, labels near the bottom (staggered so neighbours part)
+  int index = 0;
   for (const auto& [x, name] : marks) {
     const ImVec2 top = to_px({x, y_hi}), low = to_px({x, y_lo});
-    for (float y = top.y; y < low.y; y += 6.0f) {
-      draw->AddLine(ImVec2(top.x, y), ImVec2(top.x, std::min(y + 3.0f, low.y)),
-                    IM_COL32(255, 110, 90, 230));
+    for (float y = top.y; y < low.y; y += 7.0f) {
+      draw->AddLine(ImVec2(top.x, y), ImVec2(top.x, std::min(y + 4.0f, low.y)),
+                    IM_COL32(255, 90, 70, 255), 2.0f);
     }
-    draw->AddText(ImVec2(top.x + 2.0f, top.y + 1.0f), IM_COL32(255, 140, 120, 255), name.c_str());
+    const float ly = low.y - (2.0f + static_cast<float>(index % 2)) * ImGui::GetFontSize();
+    const float tw = ImGui::CalcTextSize(name.c_str()).x;
+    const float lx = top.x + 3.0f + tw <= b.x ? top.x + 3.0f : top.x - 3.0f - tw;
+    draw->AddText(ImVec2(lx, ly), IM_COL32(255, 140, 120, 255), name.c_str());
+    ++index;
   }
   for (const Series& s : series) {
     if (s.points.size() < 2) continue;
@@ -350,11 +357,12 @@ void plot(ImDrawList* draw, ImVec2 p0, ImVec2 p1, const std::vector<Series>& ser
     draw->AddPolyline(px.data(), static_cast<int>(px.size()), s.color, 0, 1.5f);
   }
   draw->PopClipRect();
-  // legend
-  float x = a.x + 4.0f;
-  for (const Series& s : series) {
-    draw->AddText(ImVec2(x, a.y + 2.0f), s.color, s.name);
-    x += ImGui::CalcTextSize(s.name).x + 10.0f;
+  // legend, top right
+  float x = b.x - 4.0f;
+  for (auto it = series.rbegin(); it != series.rend(); ++it) {
+    x -= ImGui::CalcTextSize(it->name).x;
+    draw->AddText(ImVec2(x, a.y + 2.0f), it->color, it->name);
+    x -= 10.0f;
   }
 }
 

@@ -665,8 +665,9 @@ void build_driver(const Pose& base, std::vector<Vertex>& vertices, std::vector<u
   vertices.clear();
   indices.clear();
   const Eigen::Isometry3f pose = base.cast<float>();
-  const Eigen::Vector3f body(0.36f, 0.42f, 0.52f), grip(0.55f, 0.60f, 0.66f),
-      rail(0.25f, 0.27f, 0.30f);
+  // light housing with an orange gripper, so the end-effector reads on the blue-grey backdrop
+  const Eigen::Vector3f body(0.86f, 0.86f, 0.83f), grip(0.95f, 0.36f, 0.05f),
+      rail(0.30f, 0.31f, 0.34f);
   // gripper around the hub: 14 x 14 x 12 mm, its front face 2 mm past the base
   append_box(pose, {-0.007f, -0.007f, -0.010f}, {0.007f, 0.007f, 0.002f}, grip, vertices, indices);
   // carriage: 36 x 24 x 30 mm behind the gripper

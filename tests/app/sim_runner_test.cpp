@@ -85,6 +85,27 @@ TEST(SimulationRunner, PauseStepAndResetAreAppliedBetweenSteps) {
   ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.snapshot.step == 0; }));
 }
 
+TEST(SimulationRunner, ManualJogsReachTheBaseAtTheNextStep) {
+  auto session = small_session();
+  SimulationRunner runner(*session, false, Pacing::AsFastAsPossible);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.publications >= 1; }));
+  const Eigen::Vector3d before = runner.latest().snapshot.needle_base.translation();
+  Jog jog;
+  jog.translation = Eigen::Vector3d(0.0, 0.0, -0.002);
+  runner.post(jog);
+  runner.post(jog);
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.snapshot.step == 1; }));
+  const Published& p = runner.latest();
+  EXPECT_EQ(p.status.mode, DriveMode::Manual);
+  EXPECT_LT((p.snapshot.needle_base.translation() - before - Eigen::Vector3d(0, 0, -0.004)).norm(),
+            1e-12);
+  runner.post(RunnerCommand::Scripted);
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(wait_for(runner, [](const Published& q) { return q.snapshot.step == 2; }));
+  EXPECT_EQ(runner.latest().status.mode, DriveMode::Scripted);
+}
+
 TEST(SimulationRunner, RealTimePacingNeverRunsAheadOfTheClock) {
   auto session = small_session();
   const auto t0 = std::chrono::steady_clock::now();
