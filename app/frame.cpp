@@ -92,6 +92,7 @@ ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::
   paths = session_paths(*f.scenario, *f.status);
   draw_marker_labels(markers, v.camera);
   draw_colorbar(layout, v.options);
+  draw_path_legend(layout);
   ImGui::Render();
   return r;
 }

@@ -34,15 +34,24 @@ std::vector<render::PathOverlay> session_paths(const Scenario& sc, const Session
                                   : sc.targets.front().position;
   render::PathOverlay planned;
   planned.points = {p.entry_point.cast<float>(), end.cast<float>()};
-  planned.color = {0.30f, 0.85f, 0.95f};
+  planned.color = kPlannedColor;
   planned.radius = 0.00025f;
   planned.min_pixels = 2.5f;
   planned.dash = 0.002f;
   paths.push_back(planned);
+  if (status.assistance.valid && status.assistance.predicted_path.size() >= 2) {
+    render::PathOverlay predicted;
+    for (const auto& q : status.assistance.predicted_path) predicted.points.push_back(q.cast<float>());
+    predicted.color = kPredictedColor;
+    predicted.radius = 0.0002f;
+    predicted.min_pixels = 2.0f;
+    predicted.dash = 0.001f;
+    paths.push_back(predicted);
+  }
   if (status.tip_trail.size() >= 2) {
     render::PathOverlay trail;
     for (const auto& q : status.tip_trail) trail.points.push_back(q.cast<float>());
-    trail.color = {1.0f, 0.55f, 0.15f};
+    trail.color = kTrailColor;
     trail.radius = 0.0002f;
     trail.min_pixels = 2.0f;
     paths.push_back(trail);

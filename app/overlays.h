@@ -11,13 +11,19 @@
 
 namespace acus::app {
 
+/// Colours of the path overlays (the 3D view's legend uses them too).
+inline const Eigen::Vector3f kPlannedColor{0.30f, 0.85f, 0.95f};    // dashed
+inline const Eigen::Vector3f kPredictedColor{0.78f, 0.50f, 1.00f};  // finely dashed
+inline const Eigen::Vector3f kTrailColor{1.00f, 0.55f, 0.15f};      // solid
+
 /// The fiducials as markers: E, every target (named as in the scenario), the tip history N1..Nk
 /// (status.tip_history), the current tip N and the needle base B.
 std::vector<render::Marker> session_markers(const Scenario& scenario, const SessionStatus& status,
                                             const sim::Snapshot& snapshot);
 
 /// The overlays as paths: the planned path from the entry point to the first target (dashed;
-/// along the procedure's direction to its depth without a target) and the tip trail.
+/// along the procedure's direction to its depth without a target), the assistant's predicted
+/// tip path (when it has one) and the tip trail.
 std::vector<render::PathOverlay> session_paths(const Scenario& scenario,
                                                const SessionStatus& status);
 

@@ -544,7 +544,8 @@ void slice_view(const char* title, const UiFrame& f, const render::DrawOptions& 
       p = q;
     }
     const ImVec2 size = ImGui::CalcTextSize(label);
-    ImVec2 at(p.x + 6.0f, p.y - size.y - 1.0f);
+    // in the picture: above right of the marker; at the border: beside the arrow
+    ImVec2 at(p.x + 6.0f, inside ? p.y - size.y - 1.0f : p.y - 0.5f * size.y);
     if (at.x + size.x > pic1.x + right - 2.0f) at.x = p.x - 6.0f - size.x;
     if (at.y < pic0.y) at.y = p.y + 2.0f;
     shadowed_text(draw, at, to_imgui((0.5f * (m.color + Eigen::Vector3f::Ones())).cwiseMin(1.0f)),
@@ -563,14 +564,26 @@ void slice_view(const char* title, const UiFrame& f, const render::DrawOptions& 
   }
   draw->AddText(ImVec2(origin.x, pic0.y), label_color, "mm");
   // layer names inside the picture, under the top of each layer
+  // (a label that would overlap the one above, in a thin layer, goes to the right edge)
   if (s.topology) {
     const auto& t = *s.topology;
+    float left_bottom = -1e9f, right_bottom = -1e9f;
     for (size_t l = 0; l < t.layer_names.size() && l < t.layer_top_depth.size(); ++l) {
-      const float y = pic0.y + static_cast<float>(scale * (z_hi - (top_z - t.layer_top_depth[l])));
+      const float y =
+          pic0.y + static_cast<float>(scale * (z_hi - (top_z - t.layer_top_depth[l]))) + 2.0f;
       const Eigen::Vector3f c = render::layer_color(options, t, static_cast<int>(l));
-      shadowed_text(draw, ImVec2(pic0.x + static_cast<float>(scale * 2e-3) + 3.0f, y + 2.0f),
-                    to_imgui((0.35f * c + 0.65f * Eigen::Vector3f::Ones()).cwiseMin(1.0f)),
-                    t.layer_names[l].c_str());
+      const char* name = t.layer_names[l].c_str();
+      const float margin = static_cast<float>(scale * 2e-3) + 3.0f;
+      ImVec2 at(pic0.x + margin, y);
+      if (y < left_bottom) {
+        if (y < right_bottom) continue;  // no room on either side
+        at.x = pic1.x - margin - ImGui::CalcTextSize(name).x;
+        right_bottom = y + ImGui::GetFontSize();
+      } else {
+        left_bottom = y + ImGui::GetFontSize();
+      }
+      shadowed_text(draw, at, to_imgui((0.35f * c + 0.65f * Eigen::Vector3f::Ones()).cwiseMin(1.0f)),
+                    name);
     }
   }
   // the in-plane tip-target error (seed 001, eq. 9: each slice gives one component)
@@ -780,6 +793,34 @@ void draw_colorbar(const UiLayout& l, const render::DrawOptions& options) {
     draw->AddText(ImVec2(b.x + 6.0f, y - 0.5f * ImGui::GetFontSize()), text, label);
   }
   draw->AddText(ImVec2(a.x - 4.0f, a.y - 22.0f), text, "VM kPa");
+}
+
+void draw_path_legend(const UiLayout& l) {
+  ImDrawList* draw = ImGui::GetBackgroundDrawList();
+  const struct {
+    const char* name;
+    Eigen::Vector3f color;
+    bool dashed;
+  } items[] = {{"planned", kPlannedColor, true},
+               {"predicted", kPredictedColor, true},
+               {"tip trail", kTrailColor, false}};
+  const float line = ImGui::GetTextLineHeightWithSpacing();
+  const ImVec2 at(l.view_min.x + 8.0f, l.view_max.y - 3.0f * line - 8.0f);
+  draw->AddRectFilled(ImVec2(at.x - 4.0f, at.y - 4.0f), ImVec2(at.x + 110.0f, at.y + 3.0f * line + 2.0f),
+                      IM_COL32(10, 11, 14, 170), 4.0f);
+  for (int i = 0; i < 3; ++i) {
+    const float y = at.y + line * static_cast<float>(i) + 0.5f * ImGui::GetFontSize();
+    const ImU32 c = to_imgui(items[i].color);
+    if (items[i].dashed) {
+      for (float x = 0.0f; x < 24.0f; x += 8.0f) {
+        draw->AddLine(ImVec2(at.x + x, y), ImVec2(at.x + x + 5.0f, y), c, 2.5f);
+      }
+    } else {
+      draw->AddLine(ImVec2(at.x, y), ImVec2(at.x + 24.0f, y), c, 2.5f);
+    }
+    shadowed_text(draw, ImVec2(at.x + 32.0f, y - 0.5f * ImGui::GetFontSize()),
+                  IM_COL32(230, 232, 236, 255), items[i].name);
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
