@@ -695,7 +695,7 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   if (ImGui::SmallButton("frame")) r.frame_view = true;
   int cut = static_cast<int>(options.cut);
   ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 75.0f);
-  if (ImGui::Combo("cut plane", &cut, "off\0sagittal\0axial\0facing camera\0")) {
+  if (ImGui::Combo("cut plane", &cut, "off\0auto\0sagittal\0axial\0facing camera\0")) {
     options.cut = static_cast<render::CutPlane>(cut);
   }
   int coloring = options.coloring == render::TissueColoring::Layer ? 0 : 1;
@@ -744,8 +744,11 @@ void draw_marker_labels(const std::vector<render::Marker>& markers,
   const int h = static_cast<int>(display.y);
   if (w <= 0 || h <= 0) return;
   ImDrawList* draw = ImGui::GetBackgroundDrawList();
+  const Eigen::Vector3f eye = camera.eye();
+  const Eigen::Vector3f forward = (camera.target - eye).normalized();
   for (const auto& m : markers) {
     if (m.label.empty()) continue;
+    if ((m.position - eye).dot(forward) < 0.2f * camera.distance) continue;  // not drawn
     const auto p = camera.project(m.position, w, h);
     if (!p) continue;
     const ImVec2 at(std::round(p->x() + 8.0f), std::round(p->y() - 8.0f - ImGui::GetFontSize()));

@@ -160,6 +160,17 @@ std::optional<Plane> cut_plane(const sim::Snapshot& snapshot, const OrbitCamera&
   axis.normalize();
   // the plane contains the axis; its normal is a chosen direction made orthogonal to the axis
   Eigen::Vector3f want = Eigen::Vector3f::UnitX();
+  if (cut == CutPlane::Auto) {
+    const Eigen::Vector3f view = (camera.target - camera.eye()).normalized();
+    if (std::abs(view.dot(axis)) > std::cos(30.0f * std::numbers::pi_v<float> / 180.0f)) {
+      return std::nullopt;
+    }
+    // the one of x and y (made orthogonal to the axis) more along the view direction
+    const Eigen::Vector3f nx = (Eigen::Vector3f::UnitX() - axis.x() * axis).normalized();
+    const Eigen::Vector3f ny = (Eigen::Vector3f::UnitY() - axis.y() * axis).normalized();
+    want = std::abs(view.dot(nx)) >= std::abs(view.dot(ny)) ? Eigen::Vector3f::UnitX()
+                                                            : Eigen::Vector3f::UnitY();
+  }
   if (cut == CutPlane::Axial) want = Eigen::Vector3f::UnitY();
   if (cut == CutPlane::Facing) want = camera.eye() - origin;
   Eigen::Vector3f normal = want - want.dot(axis) * axis;
@@ -922,7 +933,21 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
         Eigen::Vector3f(0.80f, 0.82f, 0.86f), r.vertices, r.indices);
     r.needle.upload(r.vertices, &r.indices, GL_STREAM_DRAW);
   }
-  const bool driver = options.show_driver && options.show_needle && snapshot.needle.size() >= 2;
+  // the driver is left out when it stands in the line of sight to the target (it would fill
+  // a view down the needle), as are markers right in front of the eye
+  const float view_distance = (camera.target - eye).norm();
+  bool driver = options.show_driver && options.show_needle && snapshot.needle.size() >= 2;
+  if (driver) {
+    const Eigen::Vector3f base = snapshot.needle_base.translation().cast<float>();
+    const Eigen::Vector3f to_base = base - eye;
+    const float along = to_base.dot(forward);
+    const float off_axis = (to_base - along * forward).norm();
+    constexpr float kDriverRadius = 0.05f;  // bounds the carriage and rail [m]
+    if (to_base.norm() < 1.5f * kDriverRadius ||
+        (along > 0.0f && along < view_distance && off_axis < kDriverRadius)) {
+      driver = false;
+    }
+  }
   if (driver) {
     build_driver(snapshot.needle_base, r.vertices, r.indices);
     r.driver.upload(r.vertices, &r.indices, GL_STREAM_DRAW);
@@ -987,8 +1012,11 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
     r.paths.draw();
     if (options.show_markers) {
       for (const Marker& m : markers) {
+        if ((m.position - eye).dot(forward) < 0.2f * view_distance) continue;
+        const float mpp = metres_per_pixel(m.position);
         const float radius =
-            std::max(m.radius, 0.5f * options.marker_min_pixels * metres_per_pixel(m.position));
+            std::clamp(m.radius, 0.5f * options.marker_min_pixels * mpp,
+                       0.5f * std::max(options.marker_max_pixels, options.marker_min_pixels) * mpp);
         Eigen::Matrix4f model = Eigen::Matrix4f::Identity();
         model.topLeftCorner<3, 3>() *= radius;
         model.block<3, 1>(0, 3) = m.position;

@@ -83,6 +83,8 @@ struct Marker {
 /// Which plane through the needle axis cuts the tissue open.
 enum class CutPlane {
   Off,
+  Auto,      // Sagittal or Axial, whichever faces the camera more; none when the camera looks
+             // within 30 degrees of along the axis (the plane would be seen edge-on)
   Sagittal,  // the plane through the axis spanned by it and world y (x = const for a vertical
              // needle); the camera's side of it is cut away
   Axial,     // the plane through the axis spanned by it and world x (y = const)
@@ -107,13 +109,17 @@ struct DrawOptions {
                                    // over it at this opacity (0 = hidden, as in reality)
   float von_mises_max = 20e3f;     // stress mapped to the top of the colormap [Pa]
   bool von_mises_auto = true;      // the app sets von_mises_max from auto_stress_range()
-  CutPlane cut = CutPlane::Sagittal;  // the cut face shows the stress inside (von Mises)
-  bool show_driver = true;         // draw the needle driver (robot end-effector) at the base
+  CutPlane cut = CutPlane::Auto;   // the cut face shows the stress inside (von Mises)
+  bool show_driver = true;         // draw the needle driver (robot end-effector) at the base;
+                                   // it is left out while it stands between the eye and the
+                                   // camera's target (a view down the needle), and markers
+                                   // nearer the eye than a fifth of the camera distance too
   bool show_tissue = true;         // draw the tissue surface
   bool show_needle = true;         // draw the needle tube
   bool show_markers = true;        // draw the markers
   float needle_min_pixels = 3.0f;  // the tube is drawn at least this wide on screen [px]
   float marker_min_pixels = 9.0f;  // markers are drawn at least this wide on screen [px]
+  float marker_max_pixels = 16.0f; // and at most this wide, so a near one hides nothing [px]
   int samples = 4;                 // multisampling of the 3D view (<= 1: none)
   Eigen::Vector3f background_top{0.30f, 0.34f, 0.40f};     // gradient colour at the top
   Eigen::Vector3f background_bottom{0.12f, 0.13f, 0.16f};  // gradient colour at the bottom

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <string>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -169,6 +170,46 @@ TEST(UiFrame, AViewOfTheWholeNeedleShowsTheDriverAtItsBase) {
                   static_cast<int>(centre->x()) + 25, static_cast<int>(centre->y()) + 25, orange),
             5);
   if (!std::getenv("ACUS_KEEP_SCREENSHOTS")) fs::remove(path);
+}
+
+TEST(UiFrame, EveryCameraPresetShowsTheTissueInTheFreeArea) {
+  MadeUp m = made_up();
+  ASSERT_TRUE(m.session);
+  UiFrame f;
+  f.status = &m.status;
+  f.snapshot = &m.snapshot;
+  f.scenario = &m.session->scenario();
+  const UiLayout l = compute_layout(kW, kH);
+  const char* names[] = {"front", "side", "top", "needle"};
+  const render::CameraPreset presets[] = {render::CameraPreset::Front, render::CameraPreset::Side,
+                                          render::CameraPreset::Top, render::CameraPreset::Needle};
+  for (int i = 0; i < 4; ++i) {
+    SCOPED_TRACE(names[i]);
+    render::OrbitCamera camera;
+    render::apply_preset(camera, presets[i], -Eigen::Vector3f::UnitZ());
+    frame_tissue(l, m.snapshot, camera);
+    const fs::path path = picture((std::string("ui_preset_") + names[i] + ".png").c_str());
+    std::string error;
+    ASSERT_EQ(write_ui_png(f, kW, kH, path.string(), &error, nullptr, &camera), 0) << error;
+    const cv::Mat image = cv::imread(path.string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(image.empty());
+    // the block's centre (on the cut face, or under the top without a cut) is not background:
+    // the background is the blue-grey gradient, the tissue warm or colour-mapped
+    auto background = [](const Eigen::Vector3f& c) {
+      return c.z() > c.x() + 0.05f && c.maxCoeff() - c.minCoeff() < 0.15f && c.maxCoeff() < 0.45f;
+    };
+    const auto p = camera.project(Eigen::Vector3f(0.0f, 0.0f, -0.025f), kW, kH);
+    ASSERT_TRUE(p);
+    EXPECT_GE(p->x(), l.view_min.x);
+    EXPECT_LE(p->x(), l.view_max.x);
+    const int x = static_cast<int>(p->x()), y = static_cast<int>(p->y());
+    EXPECT_LT(count(image, x - 10, y - 10, x + 10, y + 10, background), 20);
+    // negative control: the corner of the free area is background
+    EXPECT_GT(count(image, static_cast<int>(l.view_min.x) + 5, 5, static_cast<int>(l.view_min.x) + 25, 25,
+                    background),
+              300);
+    if (!std::getenv("ACUS_KEEP_SCREENSHOTS")) fs::remove(path);
+  }
 }
 
 }  // namespace
