@@ -13,6 +13,7 @@ add_library(acus_app_core
   gl_context.cpp
   ui.cpp
   overlays.cpp
+  slice_view.cpp
   frame.cpp
   commands.cpp
   sim_runner.cpp

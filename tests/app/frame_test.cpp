@@ -212,5 +212,21 @@ TEST(UiFrame, EveryCameraPresetShowsTheTissueInTheFreeArea) {
   }
 }
 
+TEST(UiFrame, TinyAndOddWindowSizesRender) {
+  // a minimised window reports tiny sizes; the panels are skipped, nothing asserts
+  MadeUp m = made_up();
+  ASSERT_TRUE(m.session);
+  UiFrame f;
+  f.status = &m.status;
+  f.snapshot = &m.snapshot;
+  f.scenario = &m.session->scenario();
+  for (const auto& [w, h] : {std::pair{64, 64}, {100, 700}, {640, 360}, {1920, 400}}) {
+    const fs::path path = picture(("ui_size_" + std::to_string(w) + "x" + std::to_string(h) + ".png").c_str());
+    std::string error;
+    EXPECT_EQ(write_ui_png(f, w, h, path.string(), &error), 0) << w << " x " << h << ": " << error;
+    if (!std::getenv("ACUS_KEEP_SCREENSHOTS")) fs::remove(path);
+  }
+}
+
 }  // namespace
 }  // namespace acus::app
