@@ -356,6 +356,20 @@ void NeedleTissue::define(State& s) {
 
   // the tip touching the surface: the segment swept since the last step, a little beyond
   if (is.phase == TipPhase::Outside) {
+    // nothing to do while the swept segment is clear of the tissue's bounding box
+    const Eigen::Vector3d lo = s.x.rowwise().minCoeff(), hi = s.x.rowwise().maxCoeff();
+    const Eigen::Vector3d seg_lo = is.last_tip.cwiseMin(tip.position).array() - 1e-3;
+    const Eigen::Vector3d seg_hi = is.last_tip.cwiseMax(tip.position).array() + 1e-3;
+    const bool near = (seg_lo.array() <= hi.array()).all() && (seg_hi.array() >= lo.array()).all();
+    if (!near) {
+      m.rep.cd_seconds = since(t0);
+      m.rep.rows = 0;
+      m.rep.points = 0;
+      m.dfree.resize(0);
+      m.applied.resize(0);
+      m.lambda.resize(0);
+      return;
+    }
     m.surface.update(s.x);
     const Eigen::Vector3d a = is.last_tip - 1e-4 * tip.tangent;
     const Eigen::Vector3d b = tip.position + 1e-5 * tip.tangent;

@@ -134,7 +134,8 @@ TEST_F(Cli, WholeProcedureReachesTheTargetDepth) {
   const auto j = nlohmann::json::parse(slurp(report));
   // (10 mm standoff + 40 mm depth) / 5 mm/s = 10 s
   EXPECT_NEAR(j["simulated_s"].get<double>(), 10.0, 1e-9);
-  EXPECT_NEAR(j["insertion_depth_mm"].get<double>(), 40.0, 1e-6);
+  // the tip's depth: the base went 40 mm in, the needle gives by a few micrometres
+  EXPECT_NEAR(j["insertion_depth_mm"].get<double>(), 40.0, 0.05);
   // tracked distance to the target at 40 mm depth: the EM noise (0.1 mm per axis) and the
   // needle's deflection in the tissue (the mesh is not symmetric about the axis)
   EXPECT_LT(j["tracked_tip_target_distance_mm"].get<double>(), 1.5);

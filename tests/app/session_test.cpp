@@ -75,8 +75,11 @@ TEST(Session, RecordsForcesTipTrailAndTipFiducials) {
   // trail points at least 0.5 mm apart, from the start to the tip
   ASSERT_GE(st.tip_trail.size(), 20u);
   EXPECT_LT((st.tip_trail.back() - s->snapshot().needle_tip).norm(), 0.5e-3);
-  // N_i at every 10 mm of depth: one so far
-  ASSERT_EQ(st.tip_history.size(), 1u);
+  // N_i at every 10 mm of depth (one so far) and at each puncture
+  size_t punctures = 0;
+  for (const auto& e : s->snapshot().events) punctures += e.kind == "puncture";
+  EXPECT_EQ(punctures, 1u) << "the one gel layer";
+  ASSERT_EQ(st.tip_history.size(), 1u + punctures);
   s->reset();
   EXPECT_TRUE(s->status().tip_history.empty());
   EXPECT_EQ(s->status().forces.size(), 1u);  // the state after the reset
