@@ -289,6 +289,8 @@ int cmd_bench(const BenchOptions& o) {
     rows += session->snapshot().constraint_rows / static_cast<double>(o.steps);
   }
   stage_s["publish"] = publish_s;
+  // the compliance cache against every column recomputed with the tissue's current factor
+  const double cc_error = session->simulation().compliance_error();
   auto summary = [](const std::vector<double>& v) {
     Stats s;
     s.min = *std::min_element(v.begin(), v.end());
@@ -318,6 +320,7 @@ int cmd_bench(const BenchOptions& o) {
     j["elements"] = model.mesh.tets.size();
     j["dofs"] = 3 * nodes;
     j["constraint_rows"] = rows;
+    j["cc_relative_error"] = cc_error;
     j["warmup_s"] = warmup;
     nlohmann::json stages = nlohmann::json::object();
     for (const auto& [name, v] : stage_s) {
@@ -344,7 +347,8 @@ int cmd_bench(const BenchOptions& o) {
   }
   std::printf("%s: %ld nodes, %zu elements, %ld DOF, %d steps\n", o.scenario.c_str(), nodes,
               model.mesh.tets.size(), 3 * nodes, o.steps);
-  std::printf("constraint rows %.1f (mean), warm-up %.2f s\n", rows, warmup);
+  std::printf("constraint rows %.1f (mean), warm-up %.2f s, CC relative error %.2e\n", rows,
+              warmup, cc_error);
   // seed 000's timing table: min, mean, max and share of the mean step; the tissue's
   // sub-stages of FM (assemble, factorise, solve) are indented
   std::printf("%-22s %10s %10s %10s %10s %7s\n", "stage [ms]", "min", "mean", "median", "max", "%");

@@ -56,8 +56,9 @@ struct InteractionParams {
                                        // spreads the tip's load [m]
   double contact_friction = 1.0;       // Coulomb coefficient of the tip on a surface before
                                        // puncture (a sharp tip does not skate) [-]
-  double bevel_steering = 1.0;         // gain on the bevel's turn of the cutting direction [-]
-                                       // (0: a symmetric tip that cuts along its axis)
+  double bevel_steering = 35.0;        // gain on the bevel's turn of the cutting direction [-]
+                                       // (0: a symmetric tip that cuts along its axis);
+                                       // calibrated against seed 004 (needle_tissue.cpp)
   int pgs_max_iterations = 200;        // SC: cap on the Gauss–Seidel sweeps
   double pgs_tolerance = 1e-7;         // SC: residual to stop at [m]
   double needle_damping = 0.0;         // Rayleigh mass damping of the needle [1/s]

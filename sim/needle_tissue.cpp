@@ -52,6 +52,9 @@ struct CPoint {
 
 }  // namespace
 
+// one stale point's tissue columns are recomputed with the newest factor every this many steps
+constexpr int kRefreshEvery = 4;
+
 double tip_depth(const Model& model, const Eigen::Vector3d& tip) {
   return model.box_max.z() - tip.z();
 }
@@ -115,6 +118,7 @@ struct NeedleTissue::Impl {
   std::vector<CPoint> pts;
   ConstraintRows rows;
   Eigen::MatrixXd W, hn, xn;          // W; needle rhs / solutions (dofs x m)
+  Eigen::MatrixXd wn;                 // the needle's part of W
   Eigen::VectorXd dfree, lambda, delta, applied;  // applied: the forces FM already had
   Eigen::VectorXd needle_loads;                    // gravity + predicted forces
   PgsSettings pgs;
@@ -212,18 +216,31 @@ struct NeedleTissue::Impl {
 
   // the cutting direction at the tip: the tip tangent, turned towards the bevel (tip frame +x,
   // the side of the bevel's point) by the steering angle
-  Eigen::Vector3d cutting_direction(const BeamPoint& tip) const {
+  Eigen::Vector3d cutting_direction(const BeamPoint& tip, int layer) const {
     const Eigen::Vector3d t = tip.tangent;
-    const double phi = model.interaction.bevel_steering * bevel_turn();
+    const double phi = std::min(model.interaction.bevel_steering * bevel_turn(layer), 0.5);
     if (phi == 0.0) return t;
     Eigen::Vector3d b = tip.frame * Eigen::Vector3d::UnitX();
     b = (b - t * t.dot(b)).normalized();
     return (std::cos(phi) * t + std::sin(phi) * b).normalized();
   }
 
-  // turn of the cutting direction of a unit steering gain [rad]: not calibrated yet, so 0
-  // (a symmetric tip) until issue 4's bevel calibration lands
-  double bevel_turn() const { return 0.0; }
+  // Turn of the cutting direction for a unit steering gain [rad], from a beam on an elastic
+  // (Winkler) foundation: the tissue presses on the bevel face with a pressure ∝ E_t, whose
+  // lateral resultant is F = E_t A_b with A_b = π (r_o² − r_i²) cot α (the face's area times the
+  // cosine of its tilt); a semi-infinite beam of stiffness EI on a foundation of modulus
+  // k ≈ E_t turns at its loaded end by θ = 2 F β² / k with β = (k / 4EI)^¼ (Hetényi), so
+  // θ = A_b √(E_t / EI): stiffer tissue and thinner needles steer more. The gain
+  // (InteractionParams::bevel_steering) absorbs the constants and is calibrated against
+  // seed 004's radii (tests/sim/needle_bevel_test.cpp).
+  double bevel_turn(int layer) const {
+    const NeedleParams& n = model.needle;
+    const double ro = 0.5 * n.outer_diameter, ri = 0.5 * n.inner_diameter;
+    const double area = 3.14159265358979323846 * (ro * ro - ri * ri) / std::tan(n.bevel_angle);
+    const double ei = n.young_modulus * beam.section().second_moment;
+    const double et = layer >= 0 ? model.layers[layer].young_modulus : 0.0;
+    return area * std::sqrt(et / ei);
+  }
 
   void add_rows(CPoint& p, const Eigen::Vector3d& dir_axial, Kind kind, int layer,
                 const InteractionState& is) {
@@ -425,7 +442,7 @@ void NeedleTissue::define(State& s) {
     p.s = m.length;
     p.bp = tip;
     p.pt = m.point_position(s.x, p.tp);
-    m.add_rows(p, m.cutting_direction(tip), Kind::Tip, is.anchor_layer, is);
+    m.add_rows(p, m.cutting_direction(tip, is.anchor_layer), Kind::Tip, is.anchor_layer, is);
     m.pts.push_back(p);
   }
 
@@ -495,14 +512,15 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   const int nf = tissue.free_dofs();
   // Columns of a point are reused across factor changes (the asynchronous factor changes every
   // few steps while a point's columns change only with the tissue's slowly varying stiffness);
-  // new points get the current factor's, and at most one stale point per step is refreshed,
+  // new points get the current factor's, and one stale point is refreshed every kRefreshEvery
+  // steps,
   // so W mixes factors a few steps apart (symmetrised below). The cost of a full refresh
   // (3 solves per point) is what this avoids; see the README's performance section.
   int refreshed = 0;
   for (CPoint& p : m.pts) {
     auto it = m.cache.find(p.tp.id);
     const bool stale = it != m.cache.end() && m.cache_serial_of[p.tp.id] != serial;
-    if (stale && refreshed == 0) {
+    if (stale && refreshed == 0 && m.stamp % kRefreshEvery == 0) {
       m.cache.erase(it);
       it = m.cache.end();
       ++refreshed;
@@ -522,6 +540,7 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
     m.cache_used[p.tp.id] = m.stamp;
     p.xt = &it->second;
   }
+  m.wn = m.W;  // the needle's part
   // W_t(r, c) = e_rᵀ (N_pᵀ X_q) e_c
   for (const CPoint& p : m.pts) {
     int dof[TissuePoint::kMaxNodes];
@@ -549,6 +568,40 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   }
   m.rep.cc_seconds = since(t0);
   return true;
+}
+
+double NeedleTissue::compliance_error(TissueSolver& tissue) const {
+  const Impl& m = *impl_;
+  const int nr = m.rows.size();
+  if (nr == 0 || m.wn.rows() != nr) return 0.0;
+  const int nf = tissue.free_dofs();
+  std::vector<Eigen::MatrixXd> fresh;
+  fresh.reserve(m.pts.size());
+  for (const CPoint& p : m.pts) {
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(nf, 3);
+    for (int k = 0; k < p.tp.count; ++k) {
+      const int d = tissue.node_dof(p.tp.node[k]);
+      if (d < 0) continue;
+      for (int c = 0; c < 3; ++c) x(d + c, c) = p.tp.w[k];
+    }
+    tissue.factor_solve_columns(x);
+    fresh.push_back(std::move(x));
+  }
+  Eigen::MatrixXd exact = m.wn;
+  for (size_t i = 0; i < m.pts.size(); ++i) {
+    const CPoint& p = m.pts[i];
+    for (size_t j = 0; j < m.pts.size(); ++j) {
+      const CPoint& q = m.pts[j];
+      Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+      for (int k = 0; k < p.tp.count; ++k) {
+        const int d = tissue.node_dof(p.tp.node[k]);
+        if (d >= 0) c += p.tp.w[k] * fresh[j].block<3, 3>(d, 0);
+      }
+      exact.block(p.row0, q.row0, p.rows, q.rows) +=
+          p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
+    }
+  }
+  return (m.W - exact).norm() / exact.norm();
 }
 
 bool NeedleTissue::solve() {

@@ -148,9 +148,12 @@ class NeedleTissue {
   const HapticProblem& haptic_problem() const;
   /// The needle beam (section, stiffness, point_at).
   const TimoshenkoBeam& beam() const;
-  /// Dense W of the last step (m x m) and, for tests, the tissue part recomputed exactly:
-  /// the same rows with A_F⁻¹ applied column by column without the cache.
+  /// Dense W of the last step (m x m).
   const Eigen::MatrixXd& compliance_matrix() const;
+  /// ‖W − W_exact‖_F / ‖W_exact‖_F of the last step, W_exact with every tissue column
+  /// recomputed from the tissue's current factor (what the column cache approximates; costs
+  /// 3 solves per constraint point: for tests and `acus bench`).
+  double compliance_error(TissueSolver& tissue) const;
 
  private:
   struct Impl;

@@ -279,6 +279,10 @@ bool Simulation::interact(const StepInputs& in, double h, Clock::time_point t0) 
   return true;
 }
 
+double Simulation::compliance_error() const {
+  return needle_ ? needle_->compliance_error(*tissue_) : 0.0;
+}
+
 void Simulation::fill_snapshot(Snapshot& out) const {
   out.time = state_.time;
   out.step = state_.step;

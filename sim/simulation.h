@@ -68,6 +68,10 @@ class Simulation {
   bool paused() const { return paused_; }
   /// The needle–tissue coupling (null when model().interaction.enabled is false).
   const NeedleTissue* interaction() const { return needle_.get(); }
+  /// The last step's compliance error against the tissue's current factor (see
+  /// NeedleTissue::compliance_error); 0 without interaction rows. Costs 3 tissue solves per
+  /// constraint point.
+  double compliance_error() const;
   /// Steps that needed at least one halving since the start.
   int64_t retried_steps() const { return retried_steps_; }
 

@@ -136,9 +136,10 @@ TEST_F(Cli, WholeProcedureReachesTheTargetDepth) {
   EXPECT_NEAR(j["simulated_s"].get<double>(), 10.0, 1e-9);
   // the tip's depth: the base went 40 mm in, the needle gives by a few micrometres
   EXPECT_NEAR(j["insertion_depth_mm"].get<double>(), 40.0, 0.05);
-  // tracked distance to the target at 40 mm depth: the EM noise (0.1 mm per axis) and the
-  // needle's deflection in the tissue (the mesh is not symmetric about the axis)
-  EXPECT_LT(j["tracked_tip_target_distance_mm"].get<double>(), 1.5);
+  // tracked distance to the target at 40 mm depth: the bevel tip bends the path towards its
+  // point (+x of the tip frame) by a few millimetres over 40 mm (unsteered), plus the EM noise
+  EXPECT_LT(j["tracked_tip_target_distance_mm"].get<double>(), 5.0);
+  EXPECT_GT(j["needle_tip_mm"][0].get<double>(), 0.5) << "towards the bevel's point";
   // both gelatin layers punctured, in order, the second at its 20 mm interface (rest depth)
   std::vector<std::string> punctured;
   for (const auto& e : j["events"]) {
