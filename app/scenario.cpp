@@ -634,7 +634,7 @@ void read_generator(const Reader& t, const Eigen::Vector3d& size_mm, sim::BoxPha
 void read_layer(const Reader& t, sim::Material& m, double& thickness_mm, bool need_thickness) {
   t.allow_only({"name", "thickness_mm", "young_modulus_kpa", "poisson_ratio", "density_kg_m3",
                 "rayleigh_mass", "rayleigh_stiffness", "puncture_force_n", "cutting_force_n",
-                "friction_n_per_mm"});
+                "friction_n_per_mm", "rigid"});
   t.get_string("name", m.name, true, Need::Required);
   t.get_number("thickness_mm", thickness_mm, 1.0, Range::above(0),
                need_thickness ? Need::Required : Need::Optional);
@@ -646,6 +646,7 @@ void read_layer(const Reader& t, sim::Material& m, double& thickness_mm, bool ne
   t.get_number("puncture_force_n", m.puncture_force, 1.0, Range::at_least(0));
   t.get_number("cutting_force_n", m.cutting_force, 1.0, Range::at_least(0));
   t.get_number("friction_n_per_mm", m.friction, kNPerMm, Range::at_least(0));
+  t.get_bool("rigid", m.rigid);
 }
 
 // Grid cells on one side of the axis, as graded_coordinates() makes them (fine spacing within

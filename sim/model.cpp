@@ -98,9 +98,15 @@ ModelBuild build_model(const ModelParams& params) {
   m.box_max = m.mesh.nodes.rowwise().maxCoeff();
 
   const double tol = 1e-9 * (m.box_max - m.box_min).norm();
+  // nodes of rigid layers (obstacles) do not move
+  std::vector<unsigned char> rigid_node(m.mesh.nodes.cols(), 0);
+  for (size_t e = 0; e < m.mesh.tets.size(); ++e) {
+    if (!m.layers[m.mesh.tet_layer[e]].rigid) continue;
+    for (int k = 0; k < 4; ++k) rigid_node[m.mesh.tets[e][k]] = 1;
+  }
   for (int i = 0; i < static_cast<int>(m.mesh.nodes.cols()); ++i) {
     const Eigen::Vector3d p = m.mesh.nodes.col(i);
-    bool fixed = false;
+    bool fixed = rigid_node[i] != 0;
     for (BoxFace f : params.fixed_faces) {
       const int axis = static_cast<int>(f) / 2;
       const bool is_max = static_cast<int>(f) % 2 == 1;

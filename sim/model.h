@@ -25,6 +25,8 @@ struct Material {
   double puncture_force = 1.0;      // contact force at which the needle punctures the layer [N]
   double cutting_force = 0.5;       // axial resistance at the advancing tip [N]
   double friction = 20.0;           // axial friction per inserted length [N/m]
+  bool rigid = false;               // a rigid obstacle (bone): its nodes are fixed and the
+                                    // needle cannot enter it (its surface is a Bullet obstacle)
 };
 
 /// The needle as built from the catalogue and the scenario (SI units).

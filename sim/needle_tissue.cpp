@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <unordered_map>
 #include <vector>
 
@@ -35,7 +36,7 @@ Eigen::Vector3d rotation_vector(const Eigen::Matrix3d& r) {
   return aa.angle() * aa.axis();
 }
 
-enum class Kind { Contact, Tip, Sliding };
+enum class Kind { Contact, Tip, Sliding, Obstacle };
 
 // one constraint point and its rows
 struct CPoint {
@@ -51,6 +52,9 @@ struct CPoint {
 };
 
 }  // namespace
+
+// needle nodes closer than this to a rigid obstacle get a contact row [m]
+constexpr double kObstacleMargin = 1e-3;
 
 // one stale point's tissue columns are recomputed with the newest factor every this many steps
 constexpr int kRefreshEvery = 4;
@@ -111,6 +115,8 @@ struct NeedleTissue::Impl {
   Eigen::VectorXd gravity;           // needle gravity loads
   SurfaceCollider surface;
   ElementLocator locator;
+  ObstacleSet obstacles;                       // rigid layers' surfaces, fixed in space
+  std::vector<int> obstacle_layer;             // layer of each obstacle
   std::vector<std::array<int, 3>> tri_local;  // per surface triangle: local indices in its tet
   std::vector<double> friction_bound;          // per layer: F_f of one sliding point [N]
 
@@ -142,6 +148,23 @@ struct NeedleTissue::Impl {
         surface(m.surface, m.mesh.nodes),
         locator(m.mesh.tets, m.mesh.nodes) {
     gravity = beam.gravity_loads(m.solver.gravity);
+    // each rigid layer's boundary (from its own elements) is an obstacle; its nodes are fixed
+    for (size_t l = 0; l < m.layers.size(); ++l) {
+      if (!m.layers[l].rigid) continue;
+      TetMesh part;
+      part.nodes = m.mesh.nodes;
+      for (size_t e = 0; e < m.mesh.tets.size(); ++e) {
+        if (m.mesh.tet_layer[e] == static_cast<int>(l)) {
+          part.tets.push_back(m.mesh.tets[e]);
+          part.tet_layer.push_back(0);
+        }
+      }
+      if (part.tets.empty()) continue;
+      std::vector<std::array<int, 3>> tris;
+      for (const SurfaceTriangle& t : boundary_surface(part)) tris.push_back(t.v);
+      obstacles.add(m.layers[l].name, m.mesh.nodes, tris);
+      obstacle_layer.push_back(static_cast<int>(l));
+    }
     length = m.needle.length;
     tri_local.resize(m.surface.size());
     for (size_t i = 0; i < m.surface.size(); ++i) {
@@ -245,6 +268,12 @@ struct NeedleTissue::Impl {
   void add_rows(CPoint& p, const Eigen::Vector3d& dir_axial, Kind kind, int layer,
                 const InteractionState& is) {
     p.row0 = rows.size();
+    if (kind == Kind::Obstacle) {
+      p.rows = 1;
+      p.e.col(0) = dir_axial;  // the obstacle's outward normal
+      rows.add_unilateral();
+      return;
+    }
     if (kind == Kind::Contact) {
       // normal (unilateral) and two Coulomb friction rows bounded by μ times the normal force
       Eigen::Vector3d e1, e2;
@@ -268,7 +297,9 @@ struct NeedleTissue::Impl {
     rows.add_bilateral();
     if (kind == Kind::Tip) {
       const Material& mat = model.layers[layer];
-      const double f = is.punctured[layer] ? mat.cutting_force : mat.puncture_force;
+      const double f = mat.rigid                ? std::numeric_limits<double>::infinity()
+                       : is.punctured[layer] ? mat.cutting_force
+                                             : mat.puncture_force;
       rows.add_bounded(-f, 0.0);
     } else {
       const double f = friction_bound[layer];
@@ -283,7 +314,7 @@ bool NeedleTissue::rupture(State& s) const {
   const bool pressing = is.phase == TipPhase::Contact ||
                         (is.phase == TipPhase::Inside && is.anchor_layer >= 0 &&
                          !is.punctured[is.anchor_layer]);
-  if (!pressing) return false;
+  if (!pressing || m.model.layers[is.anchor_layer].rigid) return false;
   const Eigen::Vector3d tip = s.needle.x.col(s.needle.x.cols() - 1);
   is.events.push_back({s.time, "puncture", is.anchor_layer, m.model.layers[is.anchor_layer].name,
                        tip_depth(m.model, tip), m.rest_depth(is.anchor), true});
@@ -460,6 +491,24 @@ void NeedleTissue::define(State& s) {
     m.pts.push_back(p);
   }
 
+  // rigid obstacles: a unilateral row at every needle node near one (the tip is the last node)
+  if (m.obstacles.size() > 0) {
+    const int nn = static_cast<int>(s.needle.x.cols());
+    for (int i = 1; i < nn; ++i) {
+      const double arc = m.length * i / (nn - 1);
+      const Eigen::Vector3d x = s.needle.x.col(i);
+      const std::optional<ObstacleHit> hit = m.obstacles.closest(x, kObstacleMargin);
+      if (!hit) continue;
+      CPoint p;
+      p.kind = Kind::Obstacle;
+      p.s = arc;
+      p.bp = m.beam.point_at(s.needle, arc);
+      p.pt = hit->point;
+      m.add_rows(p, hit->normal, Kind::Obstacle, -1, is);
+      m.pts.push_back(p);
+    }
+  }
+
   // free violations and the warm start
   const int nr = m.rows.size();
   m.dfree.resize(nr);
@@ -469,8 +518,10 @@ void NeedleTissue::define(State& s) {
     for (int r = 0; r < p.rows; ++r) m.dfree[p.row0 + r] = p.e.col(r).dot(gap);
     // the force the free motion already had here, in this step's row directions (3
     // orthonormal rows per point)
-    const Eigen::Vector3d f = p.kind == Kind::Sliding ? is.sliding[p.sliding].force : is.tip_force;
-    m.applied.segment<3>(p.row0) = p.e.transpose() * f;
+    const Eigen::Vector3d f = p.kind == Kind::Sliding    ? is.sliding[p.sliding].force
+                              : p.kind == Kind::Obstacle ? Eigen::Vector3d::Zero()
+                                                         : is.tip_force;
+    m.applied.segment(p.row0, p.rows) = p.e.leftCols(p.rows).transpose() * f;
     if (p.kind == Kind::Tip) m.dfree[p.row0 + 2] -= is.anchor_advance;  // this step's advance
   }
   m.lambda = m.applied;  // warm start
@@ -518,6 +569,7 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   // (3 solves per point) is what this avoids; see the README's performance section.
   int refreshed = 0;
   for (CPoint& p : m.pts) {
+    if (p.tp.count == 0) continue;  // a rigid obstacle: no tissue side
     auto it = m.cache.find(p.tp.id);
     const bool stale = it != m.cache.end() && m.cache_serial_of[p.tp.id] != serial;
     if (stale && refreshed == 0 && m.stamp % kRefreshEvery == 0) {
@@ -543,9 +595,11 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   m.wn = m.W;  // the needle's part
   // W_t(r, c) = e_rᵀ (N_pᵀ X_q) e_c
   for (const CPoint& p : m.pts) {
+    if (p.tp.count == 0) continue;
     int dof[TissuePoint::kMaxNodes];
     for (int k = 0; k < p.tp.count; ++k) dof[k] = tissue.node_dof(p.tp.node[k]);
     for (const CPoint& q : m.pts) {
+      if (q.tp.count == 0) continue;
       Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
       for (int k = 0; k < p.tp.count; ++k) {
         if (dof[k] >= 0) c += p.tp.w[k] * q.xt->block<3, 3>(dof[k], 0);
@@ -578,20 +632,22 @@ double NeedleTissue::compliance_error(TissueSolver& tissue) const {
   std::vector<Eigen::MatrixXd> fresh;
   fresh.reserve(m.pts.size());
   for (const CPoint& p : m.pts) {
-    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(nf, 3);
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(p.tp.count > 0 ? nf : 0, 3);
     for (int k = 0; k < p.tp.count; ++k) {
       const int d = tissue.node_dof(p.tp.node[k]);
       if (d < 0) continue;
       for (int c = 0; c < 3; ++c) x(d + c, c) = p.tp.w[k];
     }
-    tissue.factor_solve_columns(x);
+    if (p.tp.count > 0) tissue.factor_solve_columns(x);
     fresh.push_back(std::move(x));
   }
   Eigen::MatrixXd exact = m.wn;
   for (size_t i = 0; i < m.pts.size(); ++i) {
     const CPoint& p = m.pts[i];
+    if (p.tp.count == 0) continue;
     for (size_t j = 0; j < m.pts.size(); ++j) {
       const CPoint& q = m.pts[j];
+      if (q.tp.count == 0) continue;
       Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
       for (int k = 0; k < p.tp.count; ++k) {
         const int d = tissue.node_dof(p.tp.node[k]);
@@ -650,7 +706,7 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
     Eigen::VectorXd dx = Eigen::VectorXd::Zero(tissue.free_dofs());
     for (const CPoint& p : m.pts) {
       const Eigen::Vector3d f = p.e.leftCols(p.rows) * m.lambda.segment(p.row0, p.rows);
-      dx.noalias() -= *p.xt * (p.e.leftCols(p.rows) * dlambda.segment(p.row0, p.rows));
+      if (p.xt) dx.noalias() -= *p.xt * (p.e.leftCols(p.rows) * dlambda.segment(p.row0, p.rows));
       is.base_force += f;
       is.base_torque += (p.bp.position - s.needle_base.translation()).cross(f);
     }
@@ -695,8 +751,11 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
                          m.rest_depth(is.anchor), false});
   };
   bool just_punctured = false;  // the anchor stays the entry point for this step
+  bool on_obstacle = false;
   for (const CPoint& p : m.pts) {
-    if (p.kind == Kind::Sliding) {
+    if (p.kind == Kind::Obstacle) {
+      on_obstacle |= m.lambda[p.row0] > 0.0;
+    } else if (p.kind == Kind::Sliding) {
       is.sliding[p.sliding].force = p.e * m.lambda.segment<3>(p.row0);
     } else if (p.kind == Kind::Contact) {
       is.tip_force = p.e * m.lambda.segment<3>(p.row0);
@@ -764,7 +823,10 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
         }
       };
       const int layer = m.model.mesh.tet_layer[at->element];
-      if (layer != is.anchor_layer) {
+      if (m.model.layers[layer].rigid) {
+        // at a rigid obstacle's surface: its contact rows hold the needle; the tip keeps its
+        // point in the soft tissue
+      } else if (layer != is.anchor_layer) {
         event("layer_exit", is.anchor_layer);
         promote();
         is.anchor = m.make_point(is, s.x, at->element, at->bary, m.model.interaction.load_radius);
@@ -780,6 +842,9 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
       }
     }
   }
+
+  if (on_obstacle && !is.on_obstacle) event("obstacle_contact", -1);
+  is.on_obstacle = on_obstacle;
 
   // sliding points: follow the slip (re-projection onto the shaft), release those ahead of a
   // retracting tip (issue 4 item 3g)

@@ -61,6 +61,7 @@ struct InteractionState {
   Eigen::Vector3d base_torque = Eigen::Vector3d::Zero();  // about the base [N m]
   Eigen::Vector3d last_tip = Eigen::Vector3d::Zero();     // tip at the end of the last step [m]
   long next_point_id = 0;
+  bool on_obstacle = false;     // a rigid obstacle pushed on the needle in the last step
 };
 
 /// The mutable simulation state.

@@ -334,3 +334,47 @@ TEST(NeedleTissue, BadNeedleSettingsAreRefused) {
 
 }  // namespace
 }  // namespace acus::sim
+
+namespace acus::sim {
+namespace {
+
+// a rigid layer (bone) is an obstacle: the tip stops on it and the robot feels it
+TEST(NeedleTissue, ARigidObstacleIsNeverPenetrated) {
+  Material bone = gel("bone", 10e9, 1e3, 1e3, 0.0);
+  bone.rigid = true;
+  ModelParams p = block_params({gel("gel", 25e3, 0.6, 0.3, 20.0), bone, gel("below", 25e3, 0.6, 0.3, 20.0)},
+                               {0.012, 0.004, 0.008});
+  ModelBuild b = build_model(p);
+  ASSERT_TRUE(b.model) << b.errors.front();
+  const double top = b.model->box_max.z();
+  Simulation sim(std::move(*b.model), base_at_tip_depth(*b.model, -0.002));
+  double deepest = -1.0, max_force = 0.0;
+  const double h = sim.model().solver.time_step;
+  const double travel = 0.014 + 0.00002;  // 20 µm past the bone's surface
+  const int n = static_cast<int>(travel / (0.005 * h));
+  for (int k = 1; k <= n; ++k) {
+    sim.step({base_at_tip_depth(sim.model(), -0.002 + travel * k / n)});
+    ASSERT_FALSE(sim.paused()) << sim.last_report().problem;
+    const State& s = sim.state();
+    deepest = std::max(deepest, top - s.needle.x(2, s.needle.x.cols() - 1));
+    max_force = std::max(max_force, s.interaction.base_force.z());
+    if (verbose() && k % 10 == 0) {
+      std::printf("d %.2f mm tip %.3f mm fz %.3f N phase %d rows %d layer %d\n",
+                  (-0.002 + travel * k / n) * 1e3, (top - s.needle.x(2, s.needle.x.cols() - 1)) * 1e3,
+                  s.interaction.base_force.z(), (int)s.interaction.phase,
+                  sim.last_report().constraint_rows, s.interaction.anchor_layer);
+    }
+  }
+  // on the surface to within the constraint regularisation's yield (ε λ: micrometres per
+  // newton, see NeedleTissue::solve)
+  EXPECT_LT(deepest, 0.012 + 2e-5) << "the tip stays on the bone's surface";
+  EXPECT_GT(deepest, 0.0115) << "and reaches it";
+  EXPECT_GT(max_force, 1.5) << "the robot pushes against bone (the steel shaft is stiff)";
+  bool contact = false;
+  for (const SimEvent& e : sim.state().interaction.events) contact |= e.kind == "obstacle_contact";
+  EXPECT_TRUE(contact);
+  if (verbose()) std::printf("deepest %.4f mm, max force %.2f N\n", deepest * 1e3, max_force);
+}
+
+}  // namespace
+}  // namespace acus::sim
