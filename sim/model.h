@@ -62,7 +62,7 @@ struct InteractionParams {
                                        // (0: a symmetric tip that cuts along its axis);
                                        // calibrated against seed 004 (needle_tissue.cpp)
   int pgs_max_iterations = 200;        // SC: cap on the Gauss–Seidel sweeps
-  double pgs_tolerance = 1e-7;         // SC: residual to stop at [m]
+  double pgs_tolerance = 1e-6;         // SC: residual to stop at [m] (a micrometre)
   double needle_damping = 0.0;         // Rayleigh mass damping of the needle [1/s]
 };
 
