@@ -2,6 +2,8 @@
 # (sim/core/pose.h for the teleoperation code; snapshots for the sensors).
 add_library(acus_devices
   em_tracker.cpp
+  force_sensor.cpp
+  needle_force_source.cpp
   crc32.cpp
   teleop_packet.cpp
   teleop_safety.cpp

@@ -22,7 +22,8 @@ acus_test(devices_tests
   SOURCES devices/em_tracker_test.cpp devices/crc32_test.cpp devices/teleop_packet_test.cpp
           devices/haptic_master_test.cpp devices/needle_driver_test.cpp
           devices/teleop_safety_test.cpp devices/device_loop_test.cpp
-          devices/udp_transport_test.cpp
+          devices/udp_transport_test.cpp devices/force_sensor_test.cpp
+          devices/needle_force_source_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
