@@ -4,9 +4,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <random>
 #include <thread>
+#include <vector>
 
 #include "sim/simulation.h"
 
@@ -182,6 +187,64 @@ TEST_F(NeedleForceSourceTest, PublishingFromAnotherThreadHandsOverWholeProblems)
   EXPECT_LT((src.force(base) - truth).norm(), 1e-3);
   EXPECT_GE(src.problems_taken(), 1u) << reads << " reads";
   EXPECT_EQ(src.problems_refused(), 0u);
+}
+
+// the cost on the device thread at the size DESIGN.md plans for (~150 rows: 50 points of
+// 2 lateral + 1 axial rows): taking a new problem and one re-solve fit well inside a 1 ms tick
+TEST(NeedleForceSource, TakingAProblemAndReSolvingFitInATickAt150Rows) {
+  const int points = 50, m = 3 * points;
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> g(0.0, 1.0);
+  sim::HapticProblem hp;
+  Eigen::MatrixXd a(m, m);
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < m; ++j) a(i, j) = g(rng);
+  hp.W = 1e-5 * (a * a.transpose() / m + Eigen::MatrixXd::Identity(m, m));  // [m/N]
+  hp.delta_free.resize(m);
+  hp.lambda = Eigen::VectorXd::Zero(m);
+  hp.G = Eigen::MatrixXd::Zero(m, 6);
+  hp.direction.resize(3, m);
+  hp.arm.resize(3, m);
+  for (int p = 0; p < points; ++p) {
+    for (int r = 0; r < 3; ++r) {
+      const int row = 3 * p + r;
+      if (r < 2)
+        hp.rows.add_bilateral();
+      else
+        hp.rows.add_bounded(-0.06, 0.06);
+      hp.direction.col(row) = Eigen::Vector3d::Unit(r);
+      hp.arm.col(row) = Eigen::Vector3d(0.0, 0.0, -0.05 - 0.001 * p);
+      hp.G.block<1, 3>(row, 0) = hp.direction.col(row).transpose();
+      hp.G.block<1, 3>(row, 3) = hp.arm.col(row).cross(hp.direction.col(row)).transpose();
+      hp.delta_free[row] = 1e-5 * g(rng);
+    }
+  }
+  HapticMailbox box;
+  NeedleForceSource src(box);
+  using clock = std::chrono::steady_clock;
+  std::vector<double> take_and_solve, solve;
+  for (int k = 0; k < 200; ++k) {
+    box.publish(hp);
+    Pose tool = Pose::Identity();
+    tool.translation().z() = 1e-5 * (k % 7);
+    auto t0 = clock::now();
+    src.force(tool);  // takes the new problem, then re-solves
+    auto t1 = clock::now();
+    tool.translation().x() += 2e-5;
+    src.force(tool);  // re-solve only, at another pose
+    auto t2 = clock::now();
+    take_and_solve.push_back(std::chrono::duration<double>(t1 - t0).count());
+    solve.push_back(std::chrono::duration<double>(t2 - t1).count());
+  }
+  EXPECT_EQ(src.problems_taken(), 200u);
+  EXPECT_EQ(src.problems_refused(), 0u);
+  std::sort(take_and_solve.begin(), take_and_solve.end());
+  std::sort(solve.begin(), solve.end());
+  std::printf(
+      "150 rows: take + re-solve p50 %.1f us, p99 %.1f us; re-solve at a new pose "
+      "(10 sweeps) p50 %.1f us, p99 %.1f us\n",
+      take_and_solve[100] * 1e6, take_and_solve[198] * 1e6, solve[100] * 1e6, solve[198] * 1e6);
+  EXPECT_LT(take_and_solve[100], 1e-3);
 }
 
 }  // namespace
