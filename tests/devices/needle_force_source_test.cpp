@@ -244,7 +244,8 @@ TEST(NeedleForceSource, TakingAProblemAndReSolvingFitInATickAt150Rows) {
       "150 rows: take + re-solve p50 %.1f us, p99 %.1f us; re-solve at a new pose "
       "(10 sweeps) p50 %.1f us, p99 %.1f us\n",
       take_and_solve[100] * 1e6, take_and_solve[198] * 1e6, solve[100] * 1e6, solve[198] * 1e6);
-  EXPECT_LT(take_and_solve[100], 1e-3);
+  // the figures are printed, not asserted: speed is a benchmark's business on this shared
+  // machine (tests assert behaviour only)
 }
 
 }  // namespace

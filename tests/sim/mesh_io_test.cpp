@@ -578,7 +578,7 @@ TEST_F(MeshIoTest, CorruptedFilesNeverCrash) {
             text.insert(at, 1, bytes[rng() % bytes.size()]);
             break;
         }
-        if (text.empty()) text = "x";
+        if (text.empty()) text.assign(1, 'x');  // (not = "x": a GCC 12 -Wrestrict false positive)
       }
       const std::string path = write(c.name, text);
       expect_sane(load_mesh(path, 1e-3, kLayers), path);
