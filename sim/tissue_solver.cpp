@@ -320,6 +320,11 @@ constexpr double kCgFallbackResidual = 1e-5;
 // factor's direct answer (after a jump in the motion; it costs the wasted product)
 constexpr double kGuessAcceptable = 1e-2;
 
+// the stale factor's direct answer is taken from its single-precision copy while the last one's
+// relative residual was above this (its staleness error then dwarfs float's ~1e-7 and the PCG
+// iterates anyway; below it, the double answer may meet the tolerance on its own)
+constexpr double kSingleDirectResidual = 1e-5;
+
 // PCG iterations made with element-by-element products before A is assembled for the rest
 // (measured: assembling 1.15 ms, one sparse product 0.17 ms, one matrix-free product 0.33 ms)
 constexpr int kMatrixFreeIterations = 7;
@@ -479,6 +484,7 @@ struct TissueSolver::Impl {
   int history = 0;
   double history_key = -1.0;
   int guess_skip = 0, guess_backoff = 1;  // steps without trying the guess after it failed
+  bool direct_single = false;            // the next direct answer from the float factor copy
 
   // rotation correction of the stale factor (see compute_warp)
   bool warp = false, warp_done = false;
@@ -1173,10 +1179,16 @@ struct TissueSolver::Impl {
       }
     }
     if (!guessed) {
-      precondition(b, x, false);  // the stale factor's answer
+      // the stale factor's answer: from its single-precision copy while the last such answer
+      // was far from the tolerance anyway (moving tissue: the PCG iterates whatever the
+      // answer's precision, and the float solve costs ~1.7 ms here against ~3.0 ms for
+      // CHOLMOD's double one), in double once it came close (at rest the double answer of a
+      // recent factor often meets the tolerance without any iteration; float's ~1e-7 would not)
+      precondition(b, x, direct_single);
       product(x, r);
       r = b - r;
       res = r.norm() / bnorm;
+      direct_single = res > kSingleDirectResidual;
     }
     *first_residual = res;
     *from_guess = guessed;
