@@ -8,10 +8,12 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <vector>
 
 #include "app/frame.h"
+#include "app/ui.h"
 #include "app/scenario.h"
 #include "app/session.h"
 #include "sim/core/units.h"
@@ -137,7 +139,26 @@ int cmd_screenshot(const ScreenshotOptions& o) {
   if (!session) return code;
   session->run_until(o.seconds);
   std::string error;
-  if (write_screenshot(*session, o.width, o.height, o.out, &error) != 0) {
+  render::DrawOptions options;
+  if (o.cut == "off") options.cut = render::CutPlane::Off;
+  if (o.cut == "sagittal") options.cut = render::CutPlane::Sagittal;
+  if (o.cut == "axial") options.cut = render::CutPlane::Axial;
+  if (o.cut == "facing") options.cut = render::CutPlane::Facing;
+  std::optional<render::OrbitCamera> camera;
+  if (!o.view.empty()) {
+    const render::CameraPreset preset = o.view == "front"    ? render::CameraPreset::Front
+                                        : o.view == "side"   ? render::CameraPreset::Side
+                                        : o.view == "top"    ? render::CameraPreset::Top
+                                        : o.view == "needle" ? render::CameraPreset::Needle
+                                                             : render::CameraPreset::Oblique;
+    camera.emplace();
+    const sim::Snapshot& snap = session->snapshot();
+    frame_tissue(compute_layout(static_cast<float>(o.width), static_cast<float>(o.height)), snap,
+                 *camera);
+    render::apply_preset(*camera, preset, snap.needle_base.linear().col(2).cast<float>());
+  }
+  if (write_screenshot(*session, o.width, o.height, o.out, &error, &options,
+                       camera ? &*camera : nullptr) != 0) {
     std::cerr << "acus: screenshot: " << error << "\n";
     return kExitFailure;
   }

@@ -26,6 +26,9 @@ struct ScreenshotOptions {
   std::string out;
   int width = 1280, height = 800;   // [px]
   double seconds = 0.0;             // simulated time before the picture [s]
+  std::string view;                 // camera preset (front, side, top, needle, oblique);
+                                    // empty: the standard framing
+  std::string cut;                  // cut plane (off, auto, sagittal, axial, facing); empty: auto
 };
 
 /// Options of `acus bench`.

@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   shot_cmd->add_option("--out", shot.out, "Output PNG file")->required();
   shot_cmd->add_option("--width", shot.width, "Width [px]")->check(CLI::Range(64, 8192));
   shot_cmd->add_option("--height", shot.height, "Height [px]")->check(CLI::Range(64, 8192));
+  shot_cmd->add_option("--view", shot.view, "Camera preset")
+      ->check(CLI::IsMember({"front", "side", "top", "needle", "oblique"}));
+  shot_cmd->add_option("--cut", shot.cut, "Cut plane through the needle axis")
+      ->check(CLI::IsMember({"off", "auto", "sagittal", "axial", "facing"}));
   shot_cmd->add_option("--seconds", shot.seconds, "Simulated time before the picture [s]")
       ->check(CLI::Range(0.0, 3600.0));
 

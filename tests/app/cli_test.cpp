@@ -89,6 +89,25 @@ TEST_F(Cli, BadArgumentsExitWithTwo) {
   EXPECT_EQ(r.code, 2);
   r = run("screenshot assets/scenarios/default.toml --out x.png --width 10");
   EXPECT_EQ(r.code, 2);
+  r = run("screenshot assets/scenarios/default.toml --out x.png --view sideways");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--view"), std::string::npos) << r.err;
+  r = run("screenshot assets/scenarios/default.toml --out x.png --cut diagonal");
+  EXPECT_EQ(r.code, 2);
+}
+
+// a preset view and a cut plane chosen on the command line give another picture
+TEST_F(Cli, ScreenshotTakesAViewAndACutPlane) {
+  const fs::path a = dir_ / "a.png", b = dir_ / "b.png";
+  Result r = run("screenshot assets/scenarios/default.toml --width 320 --height 200 --out '" +
+                 a.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run("screenshot assets/scenarios/default.toml --width 320 --height 200 --view top --cut off "
+          "--out '" + b.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_TRUE(fs::exists(a));
+  ASSERT_TRUE(fs::exists(b));
+  EXPECT_NE(slurp(a), slurp(b));
 }
 
 TEST_F(Cli, BadScenarioFileExitsWithTwoAndNamesFileLineAndKey) {
