@@ -183,9 +183,41 @@ struct NeedleTissue::Impl {
   }
 
   Eigen::Vector3d point_position(const Eigen::Matrix3Xd& x, const TissuePoint& tp) const {
-    Eigen::Vector3d p = tp.offset;
-    for (int k = 0; k < tp.count; ++k) p += tp.w[k] * x.col(tp.node[k]);
-    return p;
+    return tissue_point_position(x, tp);
+  }
+
+  // A_F⁻¹ N_p: the tissue's response to a unit force at tp along x, y, z (free DOFs x 3)
+  static Eigen::MatrixXd point_columns(TissueSolver& tissue, const TissuePoint& tp) {
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(tissue.free_dofs(), 3);
+    for (int k = 0; k < tp.count; ++k) {
+      const int d = tissue.node_dof(tp.node[k]);
+      if (d < 0) continue;
+      for (int c = 0; c < 3; ++c) x(d + c, c) = tp.w[k];
+    }
+    tissue.factor_solve_columns(x);
+    return x;
+  }
+
+  // W += the tissue part e_rᵀ (N_pᵀ X_q) e_c for every pair of points with a tissue side;
+  // cols(i) gives point i's columns
+  template <class Columns>
+  void add_tissue_part(TissueSolver& tissue, Eigen::MatrixXd& w, Columns cols) const {
+    for (const CPoint& p : pts) {
+      if (p.tp.count == 0) continue;  // a rigid obstacle: no tissue side
+      int dof[TissuePoint::kMaxNodes];
+      for (int k = 0; k < p.tp.count; ++k) dof[k] = tissue.node_dof(p.tp.node[k]);
+      for (size_t j = 0; j < pts.size(); ++j) {
+        const CPoint& q = pts[j];
+        if (q.tp.count == 0) continue;
+        const Eigen::MatrixXd& xq = cols(j);
+        Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+        for (int k = 0; k < p.tp.count; ++k) {
+          if (dof[k] >= 0) c += p.tp.w[k] * xq.block<3, 3>(dof[k], 0);
+        }
+        w.block(p.row0, q.row0, p.rows, q.rows) +=
+            p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
+      }
+    }
   }
 
   // the tissue point at p (in `element`, positions x): the nodes within the load radius,
@@ -561,7 +593,6 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
     return false;
   }
   ++m.stamp;
-  const int nf = tissue.free_dofs();
   // Columns of a point are reused across factor changes (the asynchronous factor changes every
   // few steps while a point's columns change only with the tissue's slowly varying stiffness);
   // new points get the current factor's, and one stale point is refreshed every kRefreshEvery
@@ -579,13 +610,7 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
       ++refreshed;
     }
     if (it == m.cache.end()) {
-      Eigen::MatrixXd x = Eigen::MatrixXd::Zero(nf, 3);
-      for (int k = 0; k < p.tp.count; ++k) {
-        const int d = tissue.node_dof(p.tp.node[k]);
-        if (d < 0) continue;
-        for (int c = 0; c < 3; ++c) x(d + c, c) = p.tp.w[k];
-      }
-      tissue.factor_solve_columns(x);
+      Eigen::MatrixXd x = Impl::point_columns(tissue, p.tp);
       it = m.cache.emplace(p.tp.id, std::move(x)).first;
       m.cache_serial_of[p.tp.id] = serial;
       ++m.rep.tissue_columns;
@@ -595,20 +620,7 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   }
   m.wn = m.W;  // the needle's part
   // W_t(r, c) = e_rᵀ (N_pᵀ X_q) e_c
-  for (const CPoint& p : m.pts) {
-    if (p.tp.count == 0) continue;
-    int dof[TissuePoint::kMaxNodes];
-    for (int k = 0; k < p.tp.count; ++k) dof[k] = tissue.node_dof(p.tp.node[k]);
-    for (const CPoint& q : m.pts) {
-      if (q.tp.count == 0) continue;
-      Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
-      for (int k = 0; k < p.tp.count; ++k) {
-        if (dof[k] >= 0) c += p.tp.w[k] * q.xt->block<3, 3>(dof[k], 0);
-      }
-      m.W.block(p.row0, q.row0, p.rows, q.rows) +=
-          p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
-    }
-  }
+  m.add_tissue_part(tissue, m.W, [&](size_t j) -> const Eigen::MatrixXd& { return *m.pts[j].xt; });
   // columns from different factors: keep W symmetric
   m.W = 0.5 * (m.W + m.W.transpose()).eval();
   // forget the columns of points that are gone
@@ -629,35 +641,13 @@ double NeedleTissue::compliance_error(TissueSolver& tissue) const {
   const Impl& m = *impl_;
   const int nr = m.rows.size();
   if (nr == 0 || m.wn.rows() != nr) return 0.0;
-  const int nf = tissue.free_dofs();
   std::vector<Eigen::MatrixXd> fresh;
   fresh.reserve(m.pts.size());
   for (const CPoint& p : m.pts) {
-    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(p.tp.count > 0 ? nf : 0, 3);
-    for (int k = 0; k < p.tp.count; ++k) {
-      const int d = tissue.node_dof(p.tp.node[k]);
-      if (d < 0) continue;
-      for (int c = 0; c < 3; ++c) x(d + c, c) = p.tp.w[k];
-    }
-    if (p.tp.count > 0) tissue.factor_solve_columns(x);
-    fresh.push_back(std::move(x));
+    fresh.push_back(p.tp.count > 0 ? Impl::point_columns(tissue, p.tp) : Eigen::MatrixXd());
   }
   Eigen::MatrixXd exact = m.wn;
-  for (size_t i = 0; i < m.pts.size(); ++i) {
-    const CPoint& p = m.pts[i];
-    if (p.tp.count == 0) continue;
-    for (size_t j = 0; j < m.pts.size(); ++j) {
-      const CPoint& q = m.pts[j];
-      if (q.tp.count == 0) continue;
-      Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
-      for (int k = 0; k < p.tp.count; ++k) {
-        const int d = tissue.node_dof(p.tp.node[k]);
-        if (d >= 0) c += p.tp.w[k] * fresh[j].block<3, 3>(d, 0);
-      }
-      exact.block(p.row0, q.row0, p.rows, q.rows) +=
-          p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
-    }
-  }
+  m.add_tissue_part(tissue, exact, [&](size_t j) -> const Eigen::MatrixXd& { return fresh[j]; });
   return (m.W - exact).norm() / exact.norm();
 }
 

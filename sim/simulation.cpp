@@ -319,10 +319,7 @@ void Simulation::fill_snapshot(Snapshot& out) const {
   out.insertion_depth = 0.0;
   out.sliding_points.resize(is.sliding.size());
   for (size_t i = 0; i < is.sliding.size(); ++i) {
-    const TissuePoint& tp = is.sliding[i].point;
-    Eigen::Vector3d p = tp.offset;
-    for (int k = 0; k < tp.count; ++k) p += tp.w[k] * state_.x.col(tp.node[k]);
-    out.sliding_points[i] = p.cast<float>();
+    out.sliding_points[i] = tissue_point_position(state_.x, is.sliding[i].point).cast<float>();
     out.insertion_depth = std::max(out.insertion_depth, model_.needle.length - is.sliding[i].s);
   }
   if (is.phase == TipPhase::Inside) {

@@ -29,6 +29,13 @@ struct TissuePoint {
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // point − Σ w x at creation [m]
 };
 
+/// The current position of a tissue point: Σ w_k x_{node_k} + offset [m].
+inline Eigen::Vector3d tissue_point_position(const Eigen::Matrix3Xd& x, const TissuePoint& tp) {
+  Eigen::Vector3d p = tp.offset;
+  for (int k = 0; k < tp.count; ++k) p += tp.w[k] * x.col(tp.node[k]);
+  return p;
+}
+
 /// Where the needle tip is with respect to the tissue.
 enum class TipPhase : std::uint8_t {
   Outside,  // no contact

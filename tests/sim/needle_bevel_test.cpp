@@ -119,15 +119,5 @@ TEST(NeedleBevel, WireBendsWithTheRadiusOfSeed004AndRollFlipsThePlane) {
   EXPECT_LT(std::abs(straight.deflection), 0.1 * soft.deflection);
 }
 
-TEST(NeedleBevel, Explore) {
-  const char* g = std::getenv("ACUS_BEVEL_GAIN");
-  if (!g) GTEST_SKIP() << "set ACUS_BEVEL_GAIN to try a gain";
-  const double gain = std::atof(g);
-  for (double e : {25e3, 90e3}) {
-    const Curve c = insert_wire(e, 0.0, gain);
-    std::printf("target r %.1f mm, got %.1f mm\n", seed004_radius(e) * 1e3, c.radius * 1e3);
-  }
-}
-
 }  // namespace
 }  // namespace acus::sim

@@ -217,8 +217,7 @@ TEST(NeedleTissue, SlidingPointsStayOnTheShaft) {
   ASSERT_GE(s.interaction.sliding.size(), 3u);
   double lateral_force = 0.0;
   for (const SlidingPoint& sp : s.interaction.sliding) {
-    Eigen::Vector3d pt = sp.point.offset;
-    for (int k = 0; k < sp.point.count; ++k) pt += sp.point.w[k] * s.x.col(sp.point.node[k]);
+    const Eigen::Vector3d pt = tissue_point_position(s.x, sp.point);
     const BeamPoint bp = nt.beam().point_at(s.needle, sp.s);
     const Eigen::Vector3d gap = pt - bp.position;
     const Eigen::Vector3d lateral = gap - bp.tangent * bp.tangent.dot(gap);
