@@ -18,12 +18,19 @@ add_library(acus_app_core
   commands.cpp
   sim_runner.cpp
   teleop_commands.cpp
+  experiment.cpp
+  plot.cpp
+  experiments/registry.cpp
+  experiments/truth_world.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core
   PUBLIC acus_render acus_guidance acus_devices acus_sim
   PRIVATE tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
           acus::opencv nlohmann_json::nlohmann_json)
+
+# shipped assets (scenarios, meshes) are found in the source tree when not in the working dir
+target_compile_definitions(acus_app_core PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(acus main.cpp)
 target_link_libraries(acus PRIVATE acus_app_core CLI11::CLI11 acus::opencv)

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "app/commands.h"
+#include "app/experiment.h"
 #include "app/teleop_commands.h"
 
 namespace {
@@ -117,6 +118,18 @@ int main(int argc, char** argv) {
   slave_cmd->add_option("--scale", slave.scale, "Motion scaling master -> slave")->check(CLI::Range(0.01, 10.0));
   add_link_options(slave_cmd, slave.run);
 
+  ExperimentOptions experiment;
+  auto* exp_cmd = cli.add_subcommand(
+      "experiment", "Run a steering method's paper protocol headless and compare with the paper");
+  exp_cmd->add_option("name", experiment.name, "Experiment name (see --list)");
+  exp_cmd->add_flag("--list", experiment.list, "List the experiments");
+  exp_cmd->add_option("--runs", experiment.runs, "Runs per case (default: the protocol's)")
+      ->check(CLI::Range(1, 10000));
+  exp_cmd->add_option("--seed", experiment.seed, "Seed of every random stream")
+      ->capture_default_str();
+  exp_cmd->add_flag("--json", experiment.json, "Print JSON instead of a markdown table");
+  exp_cmd->add_option("--out", experiment.out_dir, "Directory for the plots (PNG)");
+
   try {
     cli.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -130,6 +143,13 @@ int main(int argc, char** argv) {
     return kExitBadInput;
   }
 
+  if (*exp_cmd) {
+    if (!experiment.list && experiment.name.empty()) {
+      std::cerr << "acus experiment: give an experiment name or --list\n";
+      return kExitBadInput;
+    }
+    return cmd_experiment(experiment);
+  }
   if (*run_cmd) return cmd_run(run);
   if (*shot_cmd) return cmd_screenshot(shot);
   if (*bench_cmd) return cmd_bench(bench);

@@ -21,7 +21,9 @@ std::string where(const std::string& path, int line) {
 
 }  // namespace
 
-std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* error) {
+std::optional<sim::Model> build_scenario_model(const Scenario& scenario,
+                                               std::vector<std::string>* warnings,
+                                               std::string* error) {
   sim::ModelBuild build = sim::build_model(scenario.model);
   if (!build.model && build.bad_probe >= 0) {
     if (error) {
@@ -30,7 +32,7 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
       *error = where(scenario.path, line) + ": probes[" + std::to_string(i) + "]: " +
                build.errors[0];
     }
-    return nullptr;
+    return std::nullopt;
   }
   if (!build.model && build.bad_prescribed >= 0) {
     if (error) {
@@ -39,7 +41,7 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
       *error = where(scenario.path, line) + ": phantom.prescribed[" + std::to_string(i) +
                "] selects no node";
     }
-    return nullptr;
+    return std::nullopt;
   }
   if (!build.model) {
     if (error) {
@@ -47,15 +49,23 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
                (build.errors.empty() ? std::string("cannot build the model") : build.errors[0]);
       for (size_t i = 1; i < build.errors.size(); ++i) *error += "\n  " + build.errors[i];
     }
-    return nullptr;
+    return std::nullopt;
   }
+  if (warnings) *warnings = build.warnings;
+  return std::move(build.model);
+}
+
+std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* error) {
+  std::vector<std::string> warnings;
+  std::optional<sim::Model> model = build_scenario_model(scenario, &warnings, error);
+  if (!model) return nullptr;
   std::unique_ptr<Session> s(new Session());
   s->scenario_ = scenario;
-  s->sim_ = std::make_unique<sim::Simulation>(std::move(*build.model), s->commanded_base(0.0));
+  s->sim_ = std::make_unique<sim::Simulation>(std::move(*model), s->commanded_base(0.0));
   s->tracker_ = std::make_unique<devices::EmTracker>(scenario.em_tracker);
   s->assistant_ = std::make_unique<guidance::StraightLineAssistant>();
   s->status_.scenario_name = scenario.name;
-  for (const auto& w : build.warnings) s->status_.log.push_back("warning: " + w);
+  for (const auto& w : warnings) s->status_.log.push_back("warning: " + w);
   s->status_.log.push_back("model: " + std::to_string(s->sim_->model().mesh.nodes.cols()) +
                            " nodes, " + std::to_string(s->sim_->model().mesh.tets.size()) +
                            " tetrahedra, " + std::to_string(s->sim_->model().surface.size()) +

@@ -47,6 +47,12 @@ struct SessionStatus {
   static constexpr size_t kMaxSamples = 2000;  // bound on tip_trail and forces
 };
 
+/// Builds the scenario's model; nullopt with `error` set ("file:line: key ...") when it cannot.
+/// Build warnings (e.g. slivers) go to `warnings` when given.
+std::optional<sim::Model> build_scenario_model(const Scenario& scenario,
+                                               std::vector<std::string>* warnings,
+                                               std::string* error);
+
 /// A running scenario.
 class Session {
  public:
