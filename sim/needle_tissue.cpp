@@ -637,6 +637,96 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   return true;
 }
 
+TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
+                                       double rotation) const {
+  const Impl& m = *impl_;
+  TipJacobian out;
+  const BeamPoint tip = m.beam.point_at(s.needle, m.length);
+  out.tip = tip.position;
+  out.direction = tip.tangent;
+  if (!(translation > 0.0) || !(rotation > 0.0)) {
+    out.problem = "tip Jacobian: perturbations must be > 0";
+    return out;
+  }
+  const Eigen::Vector3d arm = tip.position - s.needle_base.translation();
+  // rigid part: the free motion moves the whole needle with the base
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d a = Eigen::Vector3d::Unit(i);
+    out.J.block<3, 1>(0, i) = a;                                  // δp = δt
+    out.J.block<3, 1>(0, 3 + i) = a.cross(arm);                   // δp = δθ × (p − b)
+    out.J.block<3, 1>(3, 3 + i) = a.cross(tip.tangent);           // δd = δθ × d
+  }
+  const HapticProblem& hp = m.haptic;
+  const int nr = hp.rows_count();
+  if (nr == 0) {
+    out.ok = true;  // no constraint: the needle moves rigidly
+    return out;
+  }
+  if (m.xn.cols() != nr || hp.G.rows() != nr) {
+    out.problem = "tip Jacobian: the last step's problem is incomplete";
+    return out;
+  }
+  // the needle's compliance at the tip: rows of X_n for the last node's DOFs
+  const int nd = m.beam.dofs();
+  const Eigen::MatrixXd c_pos = m.xn.middleRows(nd - 6, 3);
+  const Eigen::MatrixXd c_rot = m.xn.middleRows(nd - 3, 3);
+  // each re-solve starts from the step's λ; the tolerance is a small fraction of the motion
+  PgsSettings set = hp.settings;
+  set.tolerance = std::min(set.tolerance, 1e-4 * translation);
+  set.max_iterations = std::max(set.max_iterations, 1000);
+  // A base rotation turns the needle's configuration but not its loads (gravity and the
+  // predicted constraint forces are fixed in the world): the free motion then adds the elastic
+  // response A_n⁻¹ (−δθ × f) to the rigid one, per node for forces and moments
+  Eigen::MatrixXd rot_free = Eigen::MatrixXd::Zero(nd, 3);
+  if (m.needle_loads.size() == nd) {
+    for (int a = 0; a < 3; ++a) {
+      const Eigen::Vector3d axis = Eigen::Vector3d::Unit(a);
+      for (int n = 0; n < nd / 6; ++n) {
+        rot_free.block<3, 1>(6 * n, a) = -axis.cross(Eigen::Vector3d(m.needle_loads.segment<3>(6 * n)));
+        rot_free.block<3, 1>(6 * n + 3, a) =
+            -axis.cross(Eigen::Vector3d(m.needle_loads.segment<3>(6 * n + 3)));
+      }
+    }
+    m.beam.solve_columns_in_place(rot_free);
+  }
+  Eigen::VectorXd lambda(nr), delta(nr), dfree(nr);
+  // the unperturbed problem to the same tolerance first, so that the differences measure the
+  // perturbation and not the step's own (looser) convergence
+  Eigen::VectorXd lambda0 = hp.lambda;
+  {
+    const ConstraintSolveReport r = solve_pgs(hp.W, hp.delta_free, hp.rows, set, lambda0, delta);
+    ++out.solves;
+    if (!r.ok) {
+      out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
+      return out;
+    }
+  }
+  for (int i = 0; i < 6; ++i) {
+    const double eps = i < 3 ? translation : rotation;
+    dfree = hp.delta_free + hp.G.col(i) * eps;
+    if (i >= 3) {
+      const auto extra = rot_free.col(i - 3);
+      dfree.noalias() += (m.hn.transpose() * extra) * eps;
+      out.J.block<3, 1>(0, i) += extra.segment<3>(nd - 6);
+      const Eigen::Vector3d dw = extra.segment<3>(nd - 3);
+      out.J.block<3, 1>(3, i) += dw.cross(tip.tangent);
+    }
+    lambda = lambda0;
+    const ConstraintSolveReport r = solve_pgs(hp.W, dfree, hp.rows, set, lambda, delta);
+    ++out.solves;
+    if (!r.ok) {
+      out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
+      return out;
+    }
+    const Eigen::VectorXd dl = (lambda - lambda0) / eps;
+    out.J.block<3, 1>(0, i) += c_pos * dl;
+    const Eigen::Vector3d dw = c_rot * dl;  // rotation of the tip node per unit motion
+    out.J.block<3, 1>(3, i) += dw.cross(tip.tangent);
+  }
+  out.ok = true;
+  return out;
+}
+
 double NeedleTissue::compliance_error(TissueSolver& tissue) const {
   const Impl& m = *impl_;
   const int nr = m.rows.size();

@@ -96,6 +96,23 @@ class HapticForce {
   bool valid_ = false;
 };
 
+/// The needle tip's response to a small motion of the base, from the last step's constraint
+/// problem only (seed 000, "the Jacobian of the simulation in the constraint space", J[:, i] by
+/// perturbing DOF i): for each base DOF the free violation moves by G e_i ε, the constraint
+/// problem is re-solved with the same W (no refactorisation, no new free motion), and the tip
+/// moves rigidly with the base plus the needle's compliance times the change of the forces.
+struct TipJacobian {
+  bool ok = false;
+  std::string problem;                                  // why not, when !ok
+  Eigen::Vector3d tip = Eigen::Vector3d::Zero();        // tip position after the step [m]
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ(); // tip tangent (unit)
+  // d(tip, direction) / d(δt, δθ) of the base: rows 0-2 position [m/m, m/rad], rows 3-5
+  // direction [1/m, 1/rad]; columns: base translation x, y, z, then rotation vector x, y, z
+  // (world frame, about the base position)
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
+  int solves = 0;                                       // constraint re-solves made
+};
+
 /// What the interaction stages of the last step did.
 struct InteractionReport {
   bool ok = true;
@@ -146,6 +163,10 @@ class NeedleTissue {
   const InteractionReport& report() const;
   /// The last step's problem for HapticForce (empty when there are no rows).
   const HapticProblem& haptic_problem() const;
+  /// The tip Jacobian of the last step (see TipJacobian) with perturbations of `translation`
+  /// [m] and `rotation` [rad]; `s` is the state after that step.
+  TipJacobian tip_jacobian(const State& s, double translation = 1e-4,
+                           double rotation = 1e-3) const;
   /// The needle beam (section, stiffness, point_at).
   const TimoshenkoBeam& beam() const;
   /// Dense W of the last step (m x m).
