@@ -32,8 +32,41 @@ cv::Scalar bgr(const std::array<uint8_t, 3>& c) { return cv::Scalar(c[2], c[1], 
 
 constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
-void text(cv::Mat& img, const std::string& s, cv::Point at, double scale, int align_x,
+// Hershey fonts draw ASCII only: the few non-ASCII signs our labels use are spelled out,
+// any other byte beyond ASCII becomes '?'
+std::string ascii(const std::string& in) {
+  static const std::pair<const char*, const char*> kMap[] = {
+      {"\u2212", "-"}, {"\u00b1", "+/-"}, {"\u00b0", " deg"}, {"\u00f4", "o"},
+      {"\u00e9", "e"}, {"\u03bc", "mu"}, {"\u03b7", "eta"}, {"\u2013", "-"}, {"\u2014", "-"}};
+  std::string out;
+  for (size_t i = 0; i < in.size();) {
+    bool done = false;
+    for (const auto& [from, to] : kMap) {
+      const size_t n = std::char_traits<char>::length(from);
+      if (in.compare(i, n, from) == 0) {
+        out += to;
+        i += n;
+        done = true;
+        break;
+      }
+    }
+    if (done) continue;
+    const unsigned char c = static_cast<unsigned char>(in[i]);
+    if (c < 0x80) {
+      out += in[i++];
+      continue;
+    }
+    // skip one UTF-8 sequence
+    size_t n = (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 1;
+    out += '?';
+    i += n;
+  }
+  return out;
+}
+
+void text(cv::Mat& img, const std::string& raw, cv::Point at, double scale, int align_x,
           int align_y) {
+  const std::string s = ascii(raw);
   int base = 0;
   const cv::Size sz = cv::getTextSize(s, kFont, scale, 1, &base);
   at.x -= align_x == 0 ? sz.width / 2 : align_x > 0 ? sz.width : 0;

@@ -696,6 +696,7 @@ TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
   {
     const ConstraintSolveReport r = solve_pgs(hp.W, hp.delta_free, hp.rows, set, lambda0, delta);
     ++out.solves;
+    out.sweeps += r.iterations;
     if (!r.ok) {
       out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
       return out;
@@ -714,6 +715,7 @@ TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
     lambda = lambda0;
     const ConstraintSolveReport r = solve_pgs(hp.W, dfree, hp.rows, set, lambda, delta);
     ++out.solves;
+    out.sweeps += r.iterations;
     if (!r.ok) {
       out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
       return out;

@@ -111,6 +111,7 @@ struct TipJacobian {
   // (world frame, about the base position)
   Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
   int solves = 0;                                       // constraint re-solves made
+  int sweeps = 0;                                       // Gauss–Seidel sweeps of all of them
 };
 
 /// What the interaction stages of the last step did.

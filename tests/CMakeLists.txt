@@ -25,7 +25,9 @@ acus_test(devices_tests
           devices/udp_transport_test.cpp devices/force_sensor_test.cpp
           devices/needle_force_source_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
-acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
+acus_test(guidance_tests
+  SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
+  LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
@@ -36,3 +38,11 @@ add_dependencies(app_tests acus)
 
 add_subdirectory(bench)
 add_subdirectory(fuzz)
+
+# The experiments' whole protocols take minutes each: under the label `slow`
+# (ctest -L slow). Each must finish and print its JSON report.
+add_test(NAME experiment.inverse_fe_tracking
+         COMMAND acus experiment inverse-fe-tracking --runs 1 --json
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(experiment.inverse_fe_tracking PROPERTIES LABELS slow TIMEOUT 1800
+                     PASS_REGULAR_EXPRESSION "\"experiment\": \"inverse-fe-tracking\"")

@@ -8,7 +8,8 @@
 
 namespace acus::app::experiments {
 
-// int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
-//                          std::string* error);   (issue 7.1, seed 001)
+/// issue 7.3, seed 000: inverse-FE trajectory tracking (inverse_fe_tracking.cpp)
+int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result,
+                            std::string* error);
 
 }  // namespace acus::app::experiments

@@ -6,8 +6,9 @@ namespace acus::app {
 
 const std::vector<ExperimentInfo>& experiment_registry() {
   static const std::vector<ExperimentInfo> list = {
-      // {"dorileo-steering", "001", "adaptive deflection model ...", 1,
-      //  experiments::run_dorileo_steering},
+      {"inverse-fe-tracking", "000",
+       "curved-trajectory tracking with the FE model's Jacobian in constraint space", 3,
+       experiments::run_inverse_fe_tracking},
   };
   return list;
 }

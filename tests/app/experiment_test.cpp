@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -99,6 +100,18 @@ TEST(Experiment, UnknownNameIsBadInput) {
   ExperimentOptions o;
   o.name = "no-such-experiment";
   EXPECT_EQ(cmd_experiment(o), kExitBadInput);
+}
+
+TEST(Experiment, RegistryHasEachMethodOnceWithItsSeed) {
+  std::vector<std::string> names;
+  for (const ExperimentInfo& e : experiment_registry()) {
+    EXPECT_FALSE(e.seed.empty()) << e.name;
+    EXPECT_GE(e.default_runs, 1) << e.name;
+    EXPECT_TRUE(static_cast<bool>(e.run)) << e.name;
+    EXPECT_EQ(std::count(names.begin(), names.end(), e.name), 0) << e.name;
+    names.push_back(e.name);
+  }
+  EXPECT_NE(std::find(names.begin(), names.end(), "inverse-fe-tracking"), names.end());
 }
 
 TEST(Plot, DrawsTheSeriesWhereTheAxesSay) {
