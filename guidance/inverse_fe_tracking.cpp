@@ -111,8 +111,7 @@ Assistance InverseFeTracker::update(const Measurements& m) {
     return a;
   }
   const auto t0 = Clock::now();
-  const sim::TipJacobian jac =
-      nt->tip_jacobian(model_->state(), set_.jacobian_translation, set_.jacobian_rotation);
+  const sim::TipJacobian jac = nt->tip_jacobian(model_->state());
   if (!jac.ok) {
     a.warnings.push_back(jac.problem);
     return a;
@@ -169,7 +168,7 @@ Assistance InverseFeTracker::update(const Measurements& m) {
   if (sr > 1.0) dx.tail<3>() /= sr;
   command_ = apply_twist(m.base_pose, dx);
   last_.controller_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  last_.sweeps = jac.sweeps;
+  last_.free_rows = jac.free_rows;
   last_.rows = nt->haptic_problem().rows_count();
   last_.reference = t;
   last_.tip_estimate = tip;

@@ -66,8 +66,6 @@ struct InverseFeSettings {
   double observer_gain = 0.2;      // α of the offset filter per EM sample (0, 1]
   double stale_after = 0.15;       // tip measurement age that stops the motion [s]
   double unreachable_error = 5e-3; // a tracking error beyond this gives a warning [m]
-  double jacobian_translation = 1e-4;  // perturbation of the Jacobian columns [m]
-  double jacobian_rotation = 1e-3;     // [rad]
 };
 
 /// A numeric summary of the last control step (for logs, plots and the benchmark).
@@ -77,7 +75,7 @@ struct InverseFeStep {
   Eigen::Matrix<double, 6, 1> error = Eigen::Matrix<double, 6, 1>::Zero();  // E
   Eigen::Matrix<double, 6, 1> dx = Eigen::Matrix<double, 6, 1>::Zero();     // base twist
   double controller_seconds = 0.0;  // Jacobian + least squares (wall time) [s]
-  int sweeps = 0;                   // Gauss–Seidel sweeps of the Jacobian's re-solves
+  int free_rows = 0;                // rows of the model's active set not at a bound
   int rows = 0;                     // constraint rows of the model
   bool moved = false;
 };

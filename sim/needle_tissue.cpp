@@ -8,6 +8,8 @@
 #include <unordered_map>
 #include <vector>
 
+#include <Eigen/LU>
+
 #include "sim/collision.h"
 #include "sim/tissue_solver.h"
 
@@ -637,17 +639,12 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   return true;
 }
 
-TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
-                                       double rotation) const {
+TipJacobian NeedleTissue::tip_jacobian(const State& s) const {
   const Impl& m = *impl_;
   TipJacobian out;
   const BeamPoint tip = m.beam.point_at(s.needle, m.length);
   out.tip = tip.position;
   out.direction = tip.tangent;
-  if (!(translation > 0.0) || !(rotation > 0.0)) {
-    out.problem = "tip Jacobian: perturbations must be > 0";
-    return out;
-  }
   const Eigen::Vector3d arm = tip.position - s.needle_base.translation();
   // rigid part: the free motion moves the whole needle with the base
   for (int i = 0; i < 3; ++i) {
@@ -670,10 +667,6 @@ TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
   const int nd = m.beam.dofs();
   const Eigen::MatrixXd c_pos = m.xn.middleRows(nd - 6, 3);
   const Eigen::MatrixXd c_rot = m.xn.middleRows(nd - 3, 3);
-  // each re-solve starts from the step's λ; the tolerance is a small fraction of the motion
-  PgsSettings set = hp.settings;
-  set.tolerance = std::min(set.tolerance, 1e-4 * translation);
-  set.max_iterations = std::max(set.max_iterations, 1000);
   // A base rotation turns the needle's configuration but not its loads (gravity and the
   // predicted constraint forces are fixed in the world): the free motion then adds the elastic
   // response A_n⁻¹ (−δθ × f) to the rigid one, per node for forces and moments
@@ -682,47 +675,101 @@ TipJacobian NeedleTissue::tip_jacobian(const State& s, double translation,
     for (int a = 0; a < 3; ++a) {
       const Eigen::Vector3d axis = Eigen::Vector3d::Unit(a);
       for (int n = 0; n < nd / 6; ++n) {
-        rot_free.block<3, 1>(6 * n, a) = -axis.cross(Eigen::Vector3d(m.needle_loads.segment<3>(6 * n)));
+        rot_free.block<3, 1>(6 * n, a) =
+            -axis.cross(Eigen::Vector3d(m.needle_loads.segment<3>(6 * n)));
         rot_free.block<3, 1>(6 * n + 3, a) =
             -axis.cross(Eigen::Vector3d(m.needle_loads.segment<3>(6 * n + 3)));
       }
     }
     m.beam.solve_columns_in_place(rot_free);
   }
-  Eigen::VectorXd lambda(nr), delta(nr), dfree(nr);
-  // the unperturbed problem to the same tolerance first, so that the differences measure the
-  // perturbation and not the step's own (looser) convergence
-  Eigen::VectorXd lambda0 = hp.lambda;
-  {
-    const ConstraintSolveReport r = solve_pgs(hp.W, hp.delta_free, hp.rows, set, lambda0, delta);
-    ++out.solves;
-    out.sweeps += r.iterations;
-    if (!r.ok) {
-      out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
+  // The re-solve for a small base motion keeps the step's active set (which rows are free and
+  // which sit at a bound): it is then linear, and exact as long as no row changes state. Free
+  // rows obey (W̃ Δλ)_F = −Δδ_free,F with W̃ = W + εI (the PGS regularisation); rows at a
+  // constant bound keep their force; friction rows at their bound follow ±μ ΔN of their normals.
+  const ConstraintRows& rows = hp.rows;
+  const Eigen::VectorXd& l0 = hp.lambda;
+  auto normal_norm = [&](int i) {
+    double n2 = 0.0;
+    for (int k = 0; k < rows.normal_count[i]; ++k) {
+      const double v = l0[rows.normal_rows[rows.normal_first[i] + k]];
+      n2 += v * v;
+    }
+    return std::sqrt(n2);
+  };
+  auto at = [](double v, double b) { return std::abs(v - b) <= 1e-12 * std::max(1.0, std::abs(b)); };
+  std::vector<int> free_index(nr, -1);
+  std::vector<int> free_rows;
+  std::vector<double> clamp_sign(nr, 0.0);  // friction rows at a bound: ±1
+  for (int i = 0; i < nr; ++i) {
+    bool free = true;
+    switch (rows.kind[i]) {
+      case RowKind::Bilateral:
+        break;
+      case RowKind::Unilateral:
+        free = l0[i] > 0.0;
+        break;
+      case RowKind::Bounded:
+        free = !at(l0[i], rows.lo[i]) && !at(l0[i], rows.hi[i]);
+        break;
+      case RowKind::Friction: {
+        const double n = rows.normal_count[i] > 0 ? normal_norm(i) : 0.0;
+        const double lo = rows.lo[i] - rows.mu[i] * n, hi = rows.hi[i] + rows.mu[i] * n;
+        if (at(l0[i], lo) || at(l0[i], hi)) {
+          free = false;
+          if (rows.normal_count[i] > 0 && n > 0.0) clamp_sign[i] = at(l0[i], hi) ? 1.0 : -1.0;
+        }
+        break;
+      }
+    }
+    if (free) {
+      free_index[i] = static_cast<int>(free_rows.size());
+      free_rows.push_back(i);
+    }
+  }
+  const int nf = static_cast<int>(free_rows.size());
+  // Δλ = P Δλ_F: identity on free rows, the friction coupling on clamped friction rows
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(nr, nf);
+  for (int k = 0; k < nf; ++k) P(free_rows[k], k) = 1.0;
+  for (int i = 0; i < nr; ++i) {
+    if (clamp_sign[i] == 0.0) continue;
+    const double n = normal_norm(i);
+    for (int k = 0; k < rows.normal_count[i]; ++k) {
+      const int j = rows.normal_rows[rows.normal_first[i] + k];
+      // ∂N/∂λ_j = λ_j / N; a normal row that is itself clamped does not move
+      if (free_index[j] >= 0) P(i, free_index[j]) += clamp_sign[i] * rows.mu[i] * l0[j] / n;
+    }
+  }
+  // the perturbations' free violations: G e_i (plus the rotated loads' term) per DOF
+  Eigen::Matrix<double, Eigen::Dynamic, 6> ddfree(nr, 6);
+  ddfree = hp.G;
+  ddfree.rightCols<3>() += m.hn.transpose() * rot_free;
+  for (int i = 3; i < 6; ++i) {
+    const auto extra = rot_free.col(i - 3);
+    out.J.block<3, 1>(0, i) += extra.segment<3>(nd - 6);
+    const Eigen::Vector3d dw = extra.segment<3>(nd - 3);
+    out.J.block<3, 1>(3, i) += dw.cross(tip.tangent);
+  }
+  Eigen::MatrixXd dl = Eigen::MatrixXd::Zero(nr, 6);  // Δλ per unit motion of each DOF
+  if (nf > 0) {
+    Eigen::MatrixXd a(nf, nf);
+    Eigen::MatrixXd wp = hp.W * P;  // nr x nf
+    for (int r = 0; r < nf; ++r) a.row(r) = wp.row(free_rows[r]);
+    a.diagonal().array() += hp.settings.regularisation;
+    Eigen::MatrixXd rhs(nf, 6);
+    for (int r = 0; r < nf; ++r) rhs.row(r) = -ddfree.row(free_rows[r]);
+    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(a);
+    dl = P * lu.solve(rhs);
+    if (!dl.allFinite()) {
+      out.problem = "tip Jacobian: the constraint problem's free rows are singular";
       return out;
     }
   }
+  out.solves = 6;
+  out.free_rows = nf;
   for (int i = 0; i < 6; ++i) {
-    const double eps = i < 3 ? translation : rotation;
-    dfree = hp.delta_free + hp.G.col(i) * eps;
-    if (i >= 3) {
-      const auto extra = rot_free.col(i - 3);
-      dfree.noalias() += (m.hn.transpose() * extra) * eps;
-      out.J.block<3, 1>(0, i) += extra.segment<3>(nd - 6);
-      const Eigen::Vector3d dw = extra.segment<3>(nd - 3);
-      out.J.block<3, 1>(3, i) += dw.cross(tip.tangent);
-    }
-    lambda = lambda0;
-    const ConstraintSolveReport r = solve_pgs(hp.W, dfree, hp.rows, set, lambda, delta);
-    ++out.solves;
-    out.sweeps += r.iterations;
-    if (!r.ok) {
-      out.problem = "tip Jacobian: constraint re-solve: " + r.problem;
-      return out;
-    }
-    const Eigen::VectorXd dl = (lambda - lambda0) / eps;
-    out.J.block<3, 1>(0, i) += c_pos * dl;
-    const Eigen::Vector3d dw = c_rot * dl;  // rotation of the tip node per unit motion
+    out.J.block<3, 1>(0, i) += c_pos * dl.col(i);
+    const Eigen::Vector3d dw = c_rot * dl.col(i);  // rotation of the tip node per unit motion
     out.J.block<3, 1>(3, i) += dw.cross(tip.tangent);
   }
   out.ok = true;

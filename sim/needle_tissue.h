@@ -97,10 +97,12 @@ class HapticForce {
 };
 
 /// The needle tip's response to a small motion of the base, from the last step's constraint
-/// problem only (seed 000, "the Jacobian of the simulation in the constraint space", J[:, i] by
-/// perturbing DOF i): for each base DOF the free violation moves by G e_i ε, the constraint
-/// problem is re-solved with the same W (no refactorisation, no new free motion), and the tip
-/// moves rigidly with the base plus the needle's compliance times the change of the forces.
+/// problem only (seed 000, "the Jacobian of the simulation in the constraint space", J[:, i] from
+/// a perturbation of DOF i): a base motion shifts the free violation by G δX (plus the elastic
+/// response of the free motion to the loads it turns), the constraint problem is re-solved with
+/// the same W (no refactorisation, no new free motion) keeping the step's active set, which
+/// makes the re-solve linear and the Jacobian its exact derivative while no row changes state;
+/// the tip moves rigidly with the base plus the needle's compliance times the change of forces.
 struct TipJacobian {
   bool ok = false;
   std::string problem;                                  // why not, when !ok
@@ -110,8 +112,9 @@ struct TipJacobian {
   // direction [1/m, 1/rad]; columns: base translation x, y, z, then rotation vector x, y, z
   // (world frame, about the base position)
   Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
-  int solves = 0;                                       // constraint re-solves made
-  int sweeps = 0;                                       // Gauss–Seidel sweeps of all of them
+  int solves = 0;                                       // constraint re-solves (one per DOF,
+                                                        // 0 without rows)
+  int free_rows = 0;                                    // rows of the active set not at a bound
 };
 
 /// What the interaction stages of the last step did.
@@ -164,10 +167,8 @@ class NeedleTissue {
   const InteractionReport& report() const;
   /// The last step's problem for HapticForce (empty when there are no rows).
   const HapticProblem& haptic_problem() const;
-  /// The tip Jacobian of the last step (see TipJacobian) with perturbations of `translation`
-  /// [m] and `rotation` [rad]; `s` is the state after that step.
-  TipJacobian tip_jacobian(const State& s, double translation = 1e-4,
-                           double rotation = 1e-3) const;
+  /// The tip Jacobian of the last step (see TipJacobian); `s` is the state after that step.
+  TipJacobian tip_jacobian(const State& s) const;
   /// The needle beam (section, stiffness, point_at).
   const TimoshenkoBeam& beam() const;
   /// Dense W of the last step (m x m).

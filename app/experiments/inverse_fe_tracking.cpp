@@ -145,7 +145,7 @@ RunResult run_once(const Scenario& truth, const Scenario& model_scenario,
       command = tracker->command();
       if (tracker->last_step().moved) {
         out.controller_ms.push_back(tracker->last_step().controller_seconds * 1e3);
-        out.sweeps.push_back(tracker->last_step().sweeps);
+        out.sweeps.push_back(tracker->last_step().free_rows);
         out.rows.push_back(tracker->last_step().rows);
       }
     }
@@ -288,8 +288,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
   }
   result.metrics.push_back({"controller_ms_median", percentile(all_controller_ms, 0.5)});
   result.metrics.push_back({"controller_ms_p99", percentile(all_controller_ms, 0.99)});
-  result.metrics.push_back({"jacobian_sweeps_median", percentile(all_sweeps, 0.5)});
-  result.metrics.push_back({"jacobian_sweeps_p99", percentile(all_sweeps, 0.99)});
+  result.metrics.push_back({"model_free_rows_median", percentile(all_sweeps, 0.5)});
   result.metrics.push_back({"model_rows_median", percentile(all_rows, 0.5)});
   result.metrics.push_back({"controller_steps", static_cast<double>(all_controller_ms.size())});
   result.notes.push_back(
@@ -302,7 +301,8 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
       "paper's cameras and markers; the observation corrects the model's tip by a filtered "
       "offset, not by tissue markers");
   result.notes.push_back(
-      "controller time: the tip Jacobian (7 constraint re-solves) and the least-squares step, "
+      "controller time: the tip Jacobian (6 linear re-solves on the active set) and the "
+      "least-squares step, "
       "beyond the model's FE step; wall time on this machine, shared with other jobs");
   return kExitOk;
 }

@@ -1,5 +1,5 @@
 # Google Benchmark microbenchmarks (not part of ctest: run build/tests/bench/acus_bench).
-add_executable(acus_bench sim_bench.cpp constraint_bench.cpp)
+add_executable(acus_bench sim_bench.cpp constraint_bench.cpp guidance_bench.cpp)
 target_link_libraries(acus_bench PRIVATE acus_sim acus_app_core benchmark::benchmark
                       benchmark::benchmark_main)
 target_compile_definitions(acus_bench PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

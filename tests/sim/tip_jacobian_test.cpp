@@ -93,9 +93,10 @@ TEST(TipJacobian, MatchesAFullResimulationOfTheStep) {
   // the step under test: the reference with the base held, the others perturbed
   const Pose b = base_at(model, 0.010);
   runs[0]->step({b});
-  const TipJacobian jac = runs[0]->interaction()->tip_jacobian(runs[0]->state(), eps_t, eps_r);
+  const TipJacobian jac = runs[0]->interaction()->tip_jacobian(runs[0]->state());
   ASSERT_TRUE(jac.ok) << jac.problem;
-  EXPECT_EQ(jac.solves, 7);
+  EXPECT_EQ(jac.solves, 6);
+  EXPECT_GT(jac.free_rows, 0);
   for (size_t i = 0; i < dofs.size(); ++i) {
     const int dof = dofs[i];
     const double eps = dof < 3 ? eps_t : eps_r;
@@ -142,7 +143,6 @@ TEST(TipJacobian, WithoutConstraintsTheNeedleMovesRigidly) {
   EXPECT_TRUE(jr.isApprox(Eigen::Vector3d::UnitX().cross(arm)));
   const double turn = j.J.block<3, 1>(3, 3).norm();
   EXPECT_NEAR(turn, 1.0, 1e-6);  // the direction turns with the base
-  EXPECT_FALSE(sim.interaction()->tip_jacobian(sim.state(), 0.0, 1e-3).ok);
 }
 
 }  // namespace
