@@ -11,4 +11,8 @@ namespace acus::app::experiments {
 // int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
 //                          std::string* error);   (issue 7.1, seed 001)
 
+/// Force-based layer-change detection and the simulation's parametrisation (issue 7.5, seed 002;
+/// force_events.cpp).
+int run_force_events(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
+
 }  // namespace acus::app::experiments
