@@ -23,6 +23,7 @@ add_library(acus_app_core
   experiments/registry.cpp
   experiments/truth_world.cpp
   experiments/inverse_fe_tracking.cpp
+  experiments/force_events.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

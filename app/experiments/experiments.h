@@ -12,4 +12,8 @@ namespace acus::app::experiments {
 int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result,
                             std::string* error);
 
+/// Force-based layer-change detection and the simulation's parametrisation (issue 7.5, seed 002;
+/// force_events.cpp).
+int run_force_events(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
+
 }  // namespace acus::app::experiments

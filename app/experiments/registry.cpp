@@ -9,6 +9,10 @@ const std::vector<ExperimentInfo>& experiment_registry() {
       {"inverse-fe-tracking", "000",
        "curved-trajectory tracking with the FE model's Jacobian in constraint space", 3,
        experiments::run_inverse_fe_tracking},
+      {"force-events", "002",
+       "puncture detection from the base force (Kalman velocity, Kelvin-Voigt RLS), friction "
+       "estimate and the model simulation's parametrisation; constraint distances 5/10/20 mm",
+       10, experiments::run_force_events},
   };
   return list;
 }
