@@ -18,6 +18,10 @@ add_library(acus_app_core
   commands.cpp
   sim_runner.cpp
   teleop_commands.cpp
+  score.cpp
+  recording.cpp
+  teleop_rig.cpp
+  replay_commands.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

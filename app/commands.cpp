@@ -49,6 +49,7 @@ std::unique_ptr<Session> open_session(const std::string& path, int* code) {
 }
 
 double duration_of(const Scenario& s) {
+  if (s.teleop.enabled) return teleop_duration(s);
   const auto& p = s.procedure;
   return (p.standoff + p.insertion_depth) / p.insertion_speed;
 }
@@ -171,6 +172,13 @@ int cmd_run(const RunOptions& o) {
   auto session = open_session(o.scenario, &code);
   if (!session) return code;
   const double seconds = o.seconds > 0.0 ? o.seconds : duration_of(session->scenario());
+  if (o.record) {
+    std::string error;
+    if (!session->start_recording(*o.record, &error)) {
+      std::cerr << "acus: " << error << "\n";
+      return kExitBadInput;
+    }
+  }
   const auto t0 = Clock::now();
   std::vector<double> step_s;
   std::map<std::string, std::vector<double>> stage_s;
@@ -193,6 +201,13 @@ int cmd_run(const RunOptions& o) {
     constraint_not_converged += !snap.constraint_converged;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (o.record) {
+    std::string error;
+    if (!session->finish_recording(&error)) {
+      std::cerr << "acus: " << error << "\n";
+      return kExitFailure;
+    }
+  }
   const SessionStatus& st = session->status();
   const sim::Model& model = session->simulation().model();
 
@@ -209,6 +224,9 @@ int cmd_run(const RunOptions& o) {
                 units::to_mm(st.assistance.tip_target_distance),
                 units::to_mm(st.assistance.predicted_miss));
   }
+  std::cout.flush();
+  print_score(st.score, std::cout);
+  std::cout.flush();
 
   if (o.report) {
     nlohmann::json j;
@@ -250,6 +268,18 @@ int cmd_run(const RunOptions& o) {
                    {"paused", session->simulation().paused()},
                    {"problem", session->snapshot().problem},
                    {"retried_steps", session->simulation().retried_steps()}};
+    j["score"] = score_json(st.score);
+    if (st.teleop.enabled) {
+      j["teleop"] = {{"robot", st.teleop.robot},
+                     {"operator", st.teleop.operator_kind},
+                     {"state", std::string(devices::to_string(st.teleop.state))},
+                     {"ticks", st.teleop.ticks},
+                     {"commands_applied", st.teleop.commands_applied},
+                     {"clamped_commands", st.teleop.clamped_commands},
+                     {"watchdog_trips", st.teleop.watchdog_trips},
+                     {"joints", st.teleop.joints},
+                     {"fault", st.teleop.fault}};
+    }
     j["log"] = st.log;
     j["tip_trajectory"] = std::move(tip_trajectory);
     j["base_force"] = std::move(base_force);

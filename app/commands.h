@@ -17,6 +17,7 @@ struct RunOptions {
   double seconds = 0.0;             // simulated duration; 0 = the whole procedure
   std::optional<std::string> report;      // JSON report path
   std::optional<std::string> screenshot;  // PNG written at the end
+  std::optional<std::string> record;      // session recording (app/recording.h)
   int width = 1280, height = 800;   // screenshot size [px]
 };
 

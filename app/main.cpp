@@ -7,6 +7,7 @@
 #include <string>
 
 #include "app/commands.h"
+#include "app/replay_commands.h"
 #include "app/teleop_commands.h"
 
 namespace {
@@ -50,6 +51,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 3600.0));
   run_cmd->add_option("--report", run.report, "Write a JSON report to this file");
   run_cmd->add_option("--screenshot", run.screenshot, "Write a PNG of the final state");
+  run_cmd->add_option("--record", run.record,
+                      "Record the session (master, slave, forces, steps) to this file for acus replay");
   run_cmd->add_option("--width", run.width, "Screenshot width [px]")->check(CLI::Range(64, 8192));
   run_cmd->add_option("--height", run.height, "Screenshot height [px]")->check(CLI::Range(64, 8192));
 
@@ -117,6 +120,17 @@ int main(int argc, char** argv) {
   slave_cmd->add_option("--scale", slave.scale, "Motion scaling master -> slave")->check(CLI::Range(0.01, 10.0));
   add_link_options(slave_cmd, slave.run);
 
+  ReplayOptions replay;
+  auto* replay_cmd = cli.add_subcommand(
+      "replay", "Replay a recorded session into its scenario, check it is reproduced, print the score");
+  replay_cmd->add_option("file", replay.file, "Recording (from acus run --record)")
+      ->required()
+      ->check(CLI::Validator(existing_file, "FILE"));
+  replay_cmd->add_option("--scenario", replay.scenario,
+                         "Replay into this scenario file instead of the recorded one")
+      ->check(CLI::Validator(existing_file, "FILE"));
+  replay_cmd->add_option("--report", replay.report, "Write a JSON report to this file");
+
   try {
     cli.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -136,5 +150,6 @@ int main(int argc, char** argv) {
   if (*mesh_cmd) return cmd_mesh(mesh);
   if (*master_cmd) return cmd_master(master);
   if (*slave_cmd) return cmd_slave(slave);
+  if (*replay_cmd) return cmd_replay(replay);
   return cmd_gui(gui_scenario);
 }

@@ -898,17 +898,114 @@ void read_target(const Reader& t, Target& target) {
 }
 
 void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
-  t.allow_only({"rate_hz", "position_noise_mm", "direction_noise_deg", "seed"});
+  t.allow_only({"rate_hz", "position_noise_mm", "position_noise_rms_mm", "direction_noise_deg",
+                "reference_noise_rms_mm", "dropout_probability", "seed"});
   t.get_number("rate_hz", em.rate, 1.0, Range::above(0).at_most(1000));
-  t.get_number("position_noise_mm", em.position_noise, units::kMm, Range::at_least(0));
-  t.get_number("direction_noise_deg", em.direction_noise, units::kDeg, Range::at_least(0));
+  if (t.has("position_noise_mm") && t.has("position_noise_rms_mm")) {
+    t.fail("position_noise_rms_mm", "cannot be given with position_noise_mm (both set the tip "
+                                    "noise: per coordinate, or as the 3-D RMS)");
+  }
+  t.get_number("position_noise_mm", em.position_noise, units::kMm, Range::at_least(0).at_most(50));
+  // the 3-D RMS of isotropic noise is sqrt(3) times its per-coordinate std
+  double rms = 0.0;
+  if (t.get_number("position_noise_rms_mm", rms, units::kMm, Range::at_least(0).at_most(50))) {
+    em.position_noise = rms / std::sqrt(3.0);
+  }
+  if (t.get_number("reference_noise_rms_mm", rms, units::kMm, Range::at_least(0).at_most(50))) {
+    em.reference_position_noise = rms / std::sqrt(3.0);
+  }
+  t.get_number("direction_noise_deg", em.direction_noise, units::kDeg, Range::at_least(0).at_most(90));
+  t.get_number("dropout_probability", em.dropout_probability, 1.0, Range::at_least(0).at_most(1));
   t.get_integer("seed", em.seed, Range::at_least(0));
+}
+
+void read_force_sensor(const Reader& t, devices::ForceSensorParams& fs) {
+  t.allow_only({"rate_hz", "force_noise_n", "torque_noise_n_mm", "force_drift_n",
+                "torque_drift_n_mm", "drift_time_s", "force_range_n", "torque_range_n_mm",
+                "seed"});
+  const double n_mm = 1e-3;  // one newton-millimetre [N m]
+  t.get_number("rate_hz", fs.rate, 1.0, Range::above(0).at_most(10000));
+  t.get_number("force_noise_n", fs.force_noise, 1.0, Range::at_least(0).at_most(100));
+  t.get_number("torque_noise_n_mm", fs.torque_noise, n_mm, Range::at_least(0).at_most(1e4));
+  t.get_number("force_drift_n", fs.force_drift, 1.0, Range::at_least(0).at_most(100));
+  t.get_number("torque_drift_n_mm", fs.torque_drift, n_mm, Range::at_least(0).at_most(1e4));
+  t.get_number("drift_time_s", fs.drift_time, 1.0, Range::above(0).at_most(1e6));
+  t.get_number("force_range_n", fs.force_range, 1.0, Range::above(0).at_most(1e4));
+  t.get_number("torque_range_n_mm", fs.torque_range, n_mm, Range::above(0).at_most(1e6));
+  t.get_integer("seed", fs.seed, Range::at_least(0));
+}
+
+// [[teleop.waypoints]]: the scripted operator's path in the master frame, by increasing time.
+void read_waypoint(const Reader& t, devices::OperatorWaypoint& w, const devices::MasterParams& m,
+                   const devices::OperatorWaypoint* previous) {
+  t.allow_only({"time_s", "position_mm", "roll_deg", "pedal"});
+  if (t.get_number("time_s", w.time, 1.0, Range::at_least(0).at_most(3600), Need::Required) &&
+      previous != nullptr && !(w.time > previous->time)) {
+    t.fail("time_s", "must be greater than the previous waypoint's (" + fmt(previous->time) +
+                         "), got " + fmt(w.time));
+  }
+  if (t.get_vector<3>("position_mm", w.position, units::kMm, Range::any(), Need::Required)) {
+    const Eigen::Vector3d& p = w.position;
+    if (std::hypot(p.x(), p.y()) > m.workspace_radius * (1.0 + 1e-12) ||
+        std::abs(p.z()) > m.workspace_half_height * (1.0 + 1e-12)) {
+      t.fail("position_mm", "must be inside the master workspace (radius " +
+                                fmt(units::to_mm(m.workspace_radius)) + " mm, |z| <= " +
+                                fmt(units::to_mm(m.workspace_half_height)) + " mm), got [" +
+                                fmt(units::to_mm(p.x())) + ", " + fmt(units::to_mm(p.y())) + ", " +
+                                fmt(units::to_mm(p.z())) + "]");
+    }
+  }
+  t.get_number("roll_deg", w.roll, units::kDeg, Range::at_least(-360).at_most(360));
+  t.get_bool("pedal", w.buttons.pedal);
+}
+
+void read_teleop(const Reader& t, TeleopParams& tp) {
+  t.allow_only({"operator", "robot", "device_rate_hz", "motion_scale", "rotation_scale",
+                "force_scale", "force_limit_n", "reaction_delay_ms", "max_speed_mm_s",
+                "tremor_amplitude_mm", "seed", "waypoints"});
+  tp.enabled = true;
+  std::size_t choice = 0;
+  if (t.get_choice("operator", choice, {"scripted", "virtual"})) {
+    tp.operator_kind = choice == 0 ? "scripted" : "virtual";
+  }
+  if (t.get_choice("robot", choice, {"needle-driver", "raven"})) {
+    tp.robot = choice == 0 ? "needle-driver" : "raven";
+  }
+  t.get_number("device_rate_hz", tp.device_rate, 1.0, Range::at_least(100).at_most(10000));
+  t.get_number("motion_scale", tp.motion_scale, 1.0, Range::above(0).at_most(10));
+  t.get_number("rotation_scale", tp.rotation_scale, 1.0, Range::at_least(0).at_most(10));
+  t.get_number("force_scale", tp.force_scale, 1.0, Range::at_least(0).at_most(100));
+  t.get_number("force_limit_n", tp.master.force_limit, 1.0, Range::above(0).at_most(100));
+  t.get_number("reaction_delay_ms", tp.op.reaction_delay, units::kMs, Range::at_least(0).at_most(2000));
+  t.get_number("max_speed_mm_s", tp.op.max_speed, units::kMm, Range::above(0).at_most(2000));
+  t.get_number("tremor_amplitude_mm", tp.op.tremor_amplitude, units::kMm, Range::at_least(0).at_most(10));
+  t.get_integer("seed", tp.op.seed, Range::at_least(0));
+  const std::vector<Reader> points = t.tables("waypoints", Need::Optional, 2, 10000);
+  for (const Reader& w : points) {
+    const devices::OperatorWaypoint* prev = tp.op.path.empty() ? nullptr : &tp.op.path.back();
+    devices::OperatorWaypoint next;
+    read_waypoint(w, next, tp.master, prev);
+    tp.op.path.push_back(next);
+  }
+  tp.path_from_procedure = points.empty();
+}
+
+// The simulation step must be a whole number of device ticks (the session runs them in step).
+void check_device_rate(const std::optional<Reader>& teleop, const Scenario& s, Checker& c) {
+  if (c.failed() || !teleop) return;
+  const double ticks = s.model.solver.time_step * s.teleop.device_rate;
+  if (std::abs(ticks - std::round(ticks)) > 1e-9 * std::max(1.0, ticks) || std::round(ticks) < 1) {
+    teleop->fail("device_rate_hz", "must give a whole number of device ticks per simulation step "
+                                   "(simulation.time_step_ms = " +
+                                       fmt(s.model.solver.time_step / units::kMs) + "), got " +
+                                       fmt(s.teleop.device_rate) + " Hz");
+  }
 }
 
 void read_scenario(const Reader& root, Scenario& s) {
   root.allow_only(
       {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
-       "devices", "bench"});
+       "devices", "teleop", "bench"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
   if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
@@ -936,9 +1033,13 @@ void read_scenario(const Reader& root, Scenario& s) {
     s.probe_lines.push_back(t.line("name"));
   }
   if (const auto devices = root.table("devices")) {
-    devices->allow_only({"em_tracker"});
+    devices->allow_only({"em_tracker", "force_sensor"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);
+    if (const auto t = devices->table("force_sensor")) read_force_sensor(*t, s.force_sensor);
   }
+  const std::optional<Reader> teleop = root.table("teleop");
+  if (teleop) read_teleop(*teleop, s.teleop);
+  check_device_rate(teleop, s, root.checker());
 }
 
 // "file:line:column: TOML syntax error: <toml++'s description>".
@@ -989,6 +1090,7 @@ ScenarioLoad parse_scenario(std::string_view text, const std::string& path) {
   Checker checker(path, folder);
   Scenario s;
   s.path = path;
+  s.text = std::string(text);
   read_scenario(Reader(root, "", 0, checker), s);
   if (checker.failed()) return failure(checker.error());
   ScenarioLoad out;

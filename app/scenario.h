@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "devices/em_tracker.h"
+#include "devices/force_sensor.h"
+#include "devices/haptic_master.h"
 #include "sim/model.h"
 
 namespace acus::app {
@@ -29,6 +31,21 @@ struct Target {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // [m]
 };
 
+/// Teleoperation ([teleop]): a master drives the slave robot that carries the needle base
+/// (issue 6). Absent: the needle follows the scripted procedure.
+struct TeleopParams {
+  bool enabled = false;                    // a [teleop] table was given
+  std::string operator_kind = "scripted";  // headless master: "scripted" (the GUI: virtual)
+  std::string robot = "needle-driver";     // slave: "needle-driver" or "raven"
+  double device_rate = 1000.0;             // device ticks per second [Hz]
+  double motion_scale = 0.5;               // tool translation per master translation
+  double rotation_scale = 1.0;             // tool rotation per master rotation
+  double force_scale = 1.0;                // master force per slave force
+  devices::MasterParams master;            // workspace and force limit of the master
+  devices::ScriptedOperatorParams op;      // delay, speed, tremor; path from [[teleop.waypoints]]
+  bool path_from_procedure = true;         // no waypoints: the path is derived from [procedure]
+};
+
 /// A whole scenario.
 struct Scenario {
   std::string path;                 // the file it came from
@@ -38,6 +55,9 @@ struct Scenario {
   ProcedureParams procedure;
   std::vector<Target> targets;
   devices::EmTrackerParams em_tracker;
+  devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
+  TeleopParams teleop;              // [teleop]
+  std::string text;                 // the file's text (recordings carry it)
   double bench_warmup = 0.0;        // [bench] warmup_s: untimed simulated seconds of acus bench
   std::vector<int> probe_lines;     // line of each [[probes]] entry, for build-time messages
   std::vector<int> prescribed_lines;  // line of each [[phantom.prescribed]] entry

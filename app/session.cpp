@@ -21,7 +21,8 @@ std::string where(const std::string& path, int line) {
 
 }  // namespace
 
-std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* error) {
+std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* error,
+                                         const SessionOptions& options) {
   sim::ModelBuild build = sim::build_model(scenario.model);
   if (!build.model && build.bad_probe >= 0) {
     if (error) {
@@ -51,6 +52,11 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
   }
   std::unique_ptr<Session> s(new Session());
   s->scenario_ = scenario;
+  s->options_ = options;
+  if (scenario.teleop.enabled) {
+    s->status_.mode = DriveMode::Teleop;
+    if (!s->make_rig(error)) return nullptr;
+  }
   s->sim_ = std::make_unique<sim::Simulation>(std::move(*build.model), s->commanded_base(0.0));
   s->tracker_ = std::make_unique<devices::EmTracker>(scenario.em_tracker);
   s->assistant_ = std::make_unique<guidance::StraightLineAssistant>();
@@ -64,8 +70,27 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
   return s;
 }
 
+bool Session::make_rig(std::string* error) {
+  std::unique_ptr<devices::HapticMaster> master;
+  std::string kind = options_.operator_kind;
+  if (options_.recorded) {
+    master = std::make_unique<devices::RecordedMaster>(*options_.recorded, scenario_.teleop.master);
+    kind = "recorded";
+  }
+  rig_ = TeleopRig::create(scenario_, scripted_start(), std::move(master), kind, error);
+  return rig_ != nullptr;
+}
+
+Pose Session::scripted_start() const {
+  const ProcedureParams& p = scenario_.procedure;
+  const Eigen::Vector3d dir = p.direction.normalized();
+  const Eigen::Vector3d tip = p.entry_point - dir * p.standoff;
+  return pose_from_z_axis(tip - dir * scenario_.model.needle.length, dir);
+}
+
 Pose Session::commanded_base(double t) const {
   if (status_.mode == DriveMode::Manual) return manual_base_;
+  if (status_.mode == DriveMode::Teleop && rig_) return rig_->needle_base();
   // scripted insertion: the tip starts `standoff` above the entry point and advances at
   // constant speed along the axis until it is `insertion_depth` beyond the entry point
   const ProcedureParams& p = scenario_.procedure;
@@ -79,11 +104,49 @@ Pose Session::commanded_base(double t) const {
 void Session::step() {
   const double h = sim_->model().solver.time_step;
   sim::StepInputs in;
-  in.needle_base = commanded_base(sim_->state().time + h);
+  const double t = sim_->state().time + h;
+  const bool teleop = status_.mode == DriveMode::Teleop && rig_;
+  // teleoperation: the device ticks of (t - h, t] first, then the base where the tool is
+  if (teleop) rig_->advance_to(t, snapshot_, recorder_.get());
+  in.needle_base = commanded_base(t);
   const bool was_paused = sim_->paused();
   sim_->step(in);
+  if (teleop) rig_->publish(*sim_);
   if (sim_->paused() && !was_paused) status_.log.push_back("error: " + sim_->last_report().problem);
   publish();
+}
+
+void Session::set_pedal(bool pressed) {
+  if (!rig_ || rig_->virtual_master() == nullptr) return;
+  devices::MasterButtons b;
+  b.pedal = pressed;
+  rig_->virtual_master()->set_buttons(b);
+}
+
+bool Session::start_recording(const std::string& path, std::string* error) {
+  RecordingHeader h;
+  h.acus_version = "acus 0.1.0";
+  h.scenario_path = scenario_.path;
+  h.scenario_text = scenario_.text;
+  h.time_step = sim_->model().solver.time_step;
+  h.robot = "none";
+  h.operator_kind = "none";
+  if (rig_) rig_->describe(h);
+  recorder_ = RecordingWriter::open(path, h, error);
+  if (!recorder_) return false;
+  events_recorded_ = snapshot_.events.size();
+  status_.teleop.recording = path;
+  status_.log.push_back("recording to " + path);
+  return true;
+}
+
+bool Session::finish_recording(std::string* error) {
+  if (!recorder_) return true;
+  const bool ok = recorder_->finish(status_.score, error);
+  status_.log.push_back("recording written: " + recorder_->path());
+  recorder_.reset();
+  status_.teleop.recording.clear();
+  return ok;
 }
 
 void Session::run_until(double seconds) {
@@ -94,13 +157,30 @@ void Session::run_until(double seconds) {
 
 void Session::set_mode(DriveMode mode) {
   if (mode == status_.mode) return;
+  if (mode == DriveMode::Teleop && (!rig_ || status_.step > 0)) {
+    status_.log.push_back(rig_ ? "teleoperation: reset to teleoperate again"
+                               : "teleoperation: the scenario has no [teleop]");
+    return;
+  }
   if (mode == DriveMode::Manual) manual_base_ = snapshot_.needle_base;
   status_.mode = mode;
-  status_.log.push_back(mode == DriveMode::Manual ? "manual mode: the keyboard drives the needle"
-                                                  : "scripted insertion");
+  status_.log.push_back(mode == DriveMode::Manual   ? "manual mode: the keyboard drives the needle"
+                        : mode == DriveMode::Teleop ? "teleoperation"
+                                                    : "scripted insertion");
 }
 
 void Session::jog(const Eigen::Vector3d& translation, double rotation) {
+  if (status_.mode == DriveMode::Teleop && rig_ && rig_->virtual_master()) {
+    // the handle moves so that the tool would move by `translation`: master = robot axes here
+    devices::VirtualMaster& m = *rig_->virtual_master();
+    const devices::MasterSample now = m.read(sim_->state().time);
+    Pose p = now.pose;
+    const Eigen::Matrix3d robot_from_world = scripted_start().linear().transpose();
+    p.translation() += robot_from_world * translation / scenario_.teleop.motion_scale;
+    p.linear() = p.linear() * Eigen::AngleAxisd(rotation, Eigen::Vector3d::UnitZ()).matrix();
+    m.set_pose(p);
+    return;
+  }
   set_mode(DriveMode::Manual);
   manual_base_.translation() += translation;
   manual_base_.linear() =
@@ -119,12 +199,18 @@ void Session::reset() {
   assistant_ = std::make_unique<guidance::StraightLineAssistant>();
   last_tip_.reset();
   status_.log.push_back("reset");
+  if (rig_) {
+    std::string error;
+    make_rig(&error);  // it was made from the same scenario once: it cannot fail now
+  }
+  score_.reset();
   publish();
 }
 
 void Session::publish() {
   sim_->fill_snapshot(snapshot_);
-  if (auto sample = tracker_->sample(snapshot_)) last_tip_ = sample;
+  const std::optional<devices::EmSample> em = tracker_->sample(snapshot_);
+  if (em) last_tip_ = em;
 
   const ProcedureParams& p = scenario_.procedure;
   const Eigen::Vector3d dir = p.direction.normalized();
@@ -182,6 +268,38 @@ void Session::publish() {
     if (e.kind == "puncture") mark = true;
   }
   if (mark && status_.tip_history.size() < 64) status_.tip_history.push_back(tip);
+
+  // the score, and the recording of this step
+  const bool teleop = status_.mode == DriveMode::Teleop && rig_;
+  if (!score_) {
+    score_ = std::make_unique<ScoreKeeper>(snapshot_, m.target, dir);  // t = 0: the rest state
+  } else {
+    score_->add(snapshot_, teleop ? std::optional<bool>(rig_->engaged_in_last_advance())
+                                  : std::nullopt);
+  }
+  status_.score = score_->score();
+  if (rig_) {
+    const std::string recording = status_.teleop.recording;
+    status_.teleop = rig_->view();
+    status_.teleop.recording = recording;
+  }
+  if (recorder_ && snapshot_.step > 0) {
+    StepRecord r;
+    r.step = snapshot_.step;
+    r.time = snapshot_.time;
+    r.needle_base = snapshot_.needle_base;
+    r.tip = snapshot_.needle_tip;
+    r.base_force = snapshot_.base_force;
+    r.base_torque = snapshot_.base_torque;
+    r.insertion_depth = snapshot_.insertion_depth;
+    r.tip_layer = snapshot_.tip_layer;
+    r.has_em = em.has_value();
+    if (em) r.em_tip = em->position;
+    recorder_->step(r);
+    for (; events_recorded_ < snapshot_.events.size(); ++events_recorded_) {
+      recorder_->event(snapshot_.events[events_recorded_]);
+    }
+  }
   // keep the log bounded
   if (status_.log.size() > 200) status_.log.erase(status_.log.begin(), status_.log.end() - 200);
 }

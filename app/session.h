@@ -7,7 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "app/recording.h"
 #include "app/scenario.h"
+#include "app/score.h"
+#include "app/teleop_rig.h"
 #include "devices/em_tracker.h"
 #include "guidance/assistant.h"
 #include "sim/simulation.h"
@@ -19,6 +22,13 @@ namespace acus::app {
 enum class DriveMode {
   Scripted,  // the scenario's procedure: insertion at constant speed (the demo)
   Manual,    // the operator moves the base with the keyboard (app/ui.h, Controls)
+  Teleop,    // the slave robot of [teleop] carries the base, commanded by a master (teleop_rig.h)
+};
+
+/// How a session is made (defaults: as the scenario says).
+struct SessionOptions {
+  std::string operator_kind;  // teleoperation master: "" the scenario's, "scripted", "virtual"
+  std::optional<std::vector<devices::MasterSample>> recorded;  // replay these master readings
 };
 
 /// One reading of the base force, for the Forces plots.
@@ -44,6 +54,8 @@ struct SessionStatus {
   std::vector<Eigen::Vector3d> tip_history;  // fiducials N_i: the tip at every 10 mm of
                                              // insertion depth and at every puncture [m]
   std::vector<ForceSample> forces;           // every step, thinned to at most kMaxSamples
+  TeleopView teleop;                         // the teleoperation (enabled: a [teleop] scenario)
+  SessionScore score;                        // the training score so far (app/score.h)
   static constexpr size_t kMaxSamples = 2000;  // bound on tip_trail and forces
 };
 
@@ -51,7 +63,8 @@ struct SessionStatus {
 class Session {
  public:
   /// Builds the model from the scenario; returns nullptr and sets `error` when it cannot.
-  static std::unique_ptr<Session> create(const Scenario& scenario, std::string* error);
+  static std::unique_ptr<Session> create(const Scenario& scenario, std::string* error,
+                                         const SessionOptions& options = {});
 
   /// Advances the scripted procedure and the world by one time step.
   void step();
@@ -65,6 +78,17 @@ class Session {
   /// by `rotation` [rad] about its own axis (the needle axis), from the next step on. Switches
   /// to manual mode first if needed.
   void jog(const Eigen::Vector3d& translation, double rotation);
+  /// Teleoperation with the virtual master: presses or releases its pedal (the clutch). In
+  /// teleop mode jog() moves the virtual master's handle (by translation / motion scale).
+  void set_pedal(bool pressed);
+
+  /// Starts writing a recording of the session from this step on (app/recording.h); false and
+  /// `error` when the file cannot be created. Only a teleoperated session records ticks.
+  bool start_recording(const std::string& path, std::string* error);
+  /// Writes the end record (counts, score) and closes the recording; true when none is open.
+  bool finish_recording(std::string* error);
+  /// The teleoperation rig, null without [teleop].
+  const TeleopRig* teleop() const { return rig_.get(); }
 
   const sim::Snapshot& snapshot() const { return snapshot_; }
   const SessionStatus& status() const { return status_; }
@@ -74,6 +98,8 @@ class Session {
  private:
   Session() = default;
   Pose commanded_base(double t) const;
+  Pose scripted_start() const;
+  bool make_rig(std::string* error);
   void publish();
 
   Scenario scenario_;
@@ -86,6 +112,11 @@ class Session {
   Pose manual_base_ = Pose::Identity();  // commanded base in manual mode
   size_t events_logged_ = 0;             // snapshot events already written to the log
   double next_history_depth_ = 0.0;      // insertion depth of the next N_i fiducial [m]
+  SessionOptions options_;
+  std::unique_ptr<TeleopRig> rig_;       // [teleop]: the master, link and slave robot
+  std::unique_ptr<ScoreKeeper> score_;
+  std::unique_ptr<RecordingWriter> recorder_;
+  size_t events_recorded_ = 0;           // snapshot events already written to the recording
 };
 
 }  // namespace acus::app

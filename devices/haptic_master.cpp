@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 namespace acus::devices {
 
@@ -153,6 +154,24 @@ MasterSample ScriptedOperator::read(double now) {
   s.time = now;
   s.pose = clamp_to_workspace(pose, params_);
   s.buttons = path_buttons(t);
+  return s;
+}
+
+RecordedMaster::RecordedMaster(std::vector<MasterSample> samples, const MasterParams& params)
+    : SimulatedMaster(params), samples_(std::move(samples)) {}
+
+MasterSample RecordedMaster::read(double now) {
+  if (samples_.empty()) {
+    MasterSample s;
+    s.time = now;
+    return s;
+  }
+  // advance to the newest sample at or before `now` (1 ns of slack for times computed as
+  // tick · period in both the session and the replay: they are equal, the slack is for safety)
+  while (next_ < samples_.size() && samples_[next_].time <= now + 1e-9) ++next_;
+  if (next_ == samples_.size() && now > samples_.back().time + 1e-9) ++held_after_end_;
+  MasterSample s = samples_[next_ == 0 ? 0 : next_ - 1];
+  s.time = now;
   return s;
 }
 

@@ -145,4 +145,22 @@ class ScriptedOperator : public SimulatedMaster {
   MasterButtons path_buttons(double t) const;
 };
 
+/// A master that plays back recorded readings (training replay, issue 6 item 6): read(now)
+/// returns the newest recorded sample whose time is ≤ now (within 1 ns), with its time set to
+/// `now`; before the first sample, the first one. Readings must come at non-decreasing times.
+/// Driving a replay from the recorded readings at the recorded instants, rather than from a
+/// clock, is what makes it reproduce the session exactly.
+class RecordedMaster : public SimulatedMaster {
+ public:
+  explicit RecordedMaster(std::vector<MasterSample> samples, const MasterParams& params = {});
+  MasterSample read(double now) override;
+  /// Readings past the last recorded sample (the recording ran out: the last one is held).
+  uint64_t held_after_end() const { return held_after_end_; }
+
+ private:
+  std::vector<MasterSample> samples_;
+  size_t next_ = 0;  // first sample not yet returned
+  uint64_t held_after_end_ = 0;
+};
+
 }  // namespace acus::devices

@@ -1,0 +1,216 @@
+#include "app/teleop_rig.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "devices/needle_driver.h"
+#include "sim/core/units.h"
+
+namespace acus::app {
+
+namespace {
+
+constexpr double kMaxStroke = 0.100;  // longest master stroke of the derived path [m]
+
+devices::OperatorWaypoint waypoint(double t, double z, bool pedal) {
+  devices::OperatorWaypoint w;
+  w.time = t;
+  w.position = Eigen::Vector3d(0.0, 0.0, z);
+  w.buttons.pedal = pedal;
+  return w;
+}
+
+}  // namespace
+
+std::vector<devices::MasterSample> master_samples(const Recording& r) {
+  std::vector<devices::MasterSample> out;
+  out.reserve(r.ticks.size());
+  for (const TickRecord& t : r.ticks) out.push_back(t.master);
+  return out;
+}
+
+std::vector<devices::OperatorWaypoint> derived_operator_path(const Scenario& s) {
+  const TeleopParams& tp = s.teleop;
+  const ProcedureParams& p = s.procedure;
+  const double travel = (p.standoff + p.insertion_depth) / tp.motion_scale;  // at the master
+  const int strokes = std::max(1, static_cast<int>(std::ceil(travel / kMaxStroke - 1e-9)));
+  const double d = travel / strokes;
+  // the hand is limited to max_speed; the path asks for no more than 90% of it
+  const double v = std::min(p.insertion_speed / tp.motion_scale, 0.9 * tp.op.max_speed);
+  const double settle = tp.op.reaction_delay + 0.3;  // the delayed hand arrives, then a pause
+  const double z0 = -0.5 * d;
+  std::vector<devices::OperatorWaypoint> path;
+  double t = 0.0;
+  path.push_back(waypoint(t, z0, false));
+  t = 0.2;
+  path.push_back(waypoint(t, z0, true));  // pedal down: engage
+  t = 0.3;
+  for (int i = 0; i < strokes; ++i) {
+    path.push_back(waypoint(t, z0, true));
+    t += d / v;
+    path.push_back(waypoint(t, z0 + d, true));
+    t += settle;
+    path.push_back(waypoint(t, z0 + d, false));  // pedal up (clutch out)
+    if (i + 1 < strokes) {
+      // back to the start with the pedal up (indexing), then down again
+      t += 0.1;
+      path.push_back(waypoint(t, z0 + d, false));
+      t += d / (0.8 * tp.op.max_speed);
+      path.push_back(waypoint(t, z0, false));
+      t += settle;
+      path.push_back(waypoint(t, z0, true));
+      t += 0.1;
+    }
+  }
+  return path;
+}
+
+double teleop_duration(const Scenario& s) {
+  const auto path = s.teleop.path_from_procedure ? derived_operator_path(s) : s.teleop.op.path;
+  return (path.empty() ? 0.0 : path.back().time) + 0.5;
+}
+
+std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
+                                             const Pose& world_from_robot,
+                                             std::unique_ptr<devices::HapticMaster> master,
+                                             std::string operator_kind, std::string* error) {
+  const TeleopParams& tp = scenario.teleop;
+  std::unique_ptr<TeleopRig> rig(new TeleopRig());
+  rig->period_ = 1.0 / tp.device_rate;
+  rig->world_from_robot_ = world_from_robot;
+
+  // the robot
+  if (tp.robot == "needle-driver") {
+    devices::NeedleDriverParams np;
+    const double needed = scenario.procedure.standoff + scenario.procedure.insertion_depth;
+    if (needed > np.insertion.max + 1e-12) {
+      if (error) {
+        *error = scenario.path + ": procedure: standoff_mm + insertion_depth_mm = " +
+                 std::to_string(units::to_mm(needed)) + " mm is beyond the needle driver's " +
+                 std::to_string(units::to_mm(np.insertion.max)) + " mm of insertion";
+      }
+      return nullptr;
+    }
+    rig->robot_ = std::make_unique<devices::NeedleDriver>(np);
+  } else {
+    if (error) *error = scenario.path + ": teleop.robot: '" + tp.robot + "' is not available";
+    return nullptr;
+  }
+
+  // the master
+  if (!master) {
+    if (operator_kind.empty()) operator_kind = tp.operator_kind;
+    if (operator_kind == "virtual") {
+      auto v = std::make_unique<devices::VirtualMaster>(tp.master);
+      rig->virtual_ = v.get();
+      // the handle starts where the scripted path would (pedal up)
+      const auto path = tp.path_from_procedure ? derived_operator_path(scenario) : tp.op.path;
+      Pose start = Pose::Identity();
+      if (!path.empty()) start.translation() = path.front().position;
+      v->set_pose(start);
+      master = std::move(v);
+    } else {
+      devices::ScriptedOperatorParams op = tp.op;
+      if (tp.path_from_procedure) op.path = derived_operator_path(scenario);
+      op.start_time = 0.0;  // the simulated clock
+      master = std::make_unique<devices::ScriptedOperator>(op, tp.master);
+      operator_kind = "scripted";
+    }
+  }
+  rig->master_ = std::move(master);
+
+  // link, ends, force feedback, sensor
+  auto [a, b] = devices::make_memory_pair();
+  rig->master_end_ = std::make_unique<devices::MemoryTransport>(std::move(a));
+  rig->slave_end_ = std::make_unique<devices::MemoryTransport>(std::move(b));
+  devices::TeleopMasterParams mp;
+  mp.force_scale = tp.force_scale;
+  rig->teleop_master_ =
+      std::make_unique<devices::TeleopMaster>(mp, *rig->master_, *rig->master_end_);
+  devices::NeedleForceSourceParams fp;
+  fp.world_from_robot = world_from_robot;
+  rig->force_source_ = std::make_unique<devices::NeedleForceSource>(rig->mailbox_, fp);
+  devices::TeleopSlaveParams sp;
+  sp.period = rig->period_;
+  sp.motion_scale = tp.motion_scale;
+  sp.rotation_scale = tp.rotation_scale;
+  TeleopRig* self = rig.get();
+  rig->teleop_slave_ = std::make_unique<devices::TeleopSlave>(
+      sp, *rig->robot_, *rig->slave_end_, [self](const Pose& tool) {
+        self->last_environment_force_ = self->force_source_->force(tool);
+        return self->last_environment_force_;
+      });
+  rig->sensor_ = std::make_unique<devices::ForceSensor>(scenario.force_sensor);
+
+  TeleopView& v = rig->view_;
+  v.enabled = true;
+  v.operator_kind = operator_kind;
+  v.robot = tp.robot;
+  for (int i = 0; i < rig->robot_->joint_count(); ++i) v.joint_names.push_back(rig->robot_->joint_name(i));
+  const Eigen::VectorXd q = rig->robot_->joint_positions();
+  v.joints.assign(q.data(), q.data() + q.size());
+  return rig;
+}
+
+void TeleopRig::describe(RecordingHeader& h) const {
+  h.robot = view_.robot;
+  h.operator_kind = view_.operator_kind;
+  h.device_period = period_;
+  h.joint_count = static_cast<uint32_t>(robot_->joint_count());
+}
+
+Pose TeleopRig::needle_base() const { return world_from_robot_ * robot_->tool_pose(); }
+
+void TeleopRig::advance_to(double t, const sim::Snapshot& world, RecordingWriter* recorder) {
+  engaged_last_ = false;
+  // tick n is at n · period; llround keeps t = k·h from losing a tick to rounding
+  const int64_t last = std::llround(t / period_);
+  for (; next_tick_ <= last; ++next_tick_) tick(next_tick_, world, recorder);
+}
+
+void TeleopRig::tick(int64_t n, const sim::Snapshot& world, RecordingWriter* recorder) {
+  const double now = static_cast<double>(n) * period_;
+  teleop_master_->tick(now);
+  teleop_slave_->tick(now);
+  const std::optional<devices::FtSample> ft = sensor_->sample(world, now);
+  engaged_last_ = engaged_last_ || teleop_slave_->state() == devices::SafetyState::kEngaged;
+
+  TeleopView& v = view_;
+  const devices::TeleopMasterStatus& ms = teleop_master_->status();
+  const devices::TeleopSlaveStatus& ss = teleop_slave_->status();
+  v.state = teleop_slave_->state();
+  v.pedal = ms.last_sample.buttons.pedal;
+  v.master_position = ms.last_sample.pose.translation();
+  v.master_force = ms.force;
+  v.environment_force = last_environment_force_;
+  const Eigen::VectorXd q = robot_->joint_positions();
+  v.joints.assign(q.data(), q.data() + q.size());
+  v.ticks = n;
+  v.commands_applied = ss.commands_applied;
+  v.clamped_commands = ss.clamped_commands;
+  v.watchdog_trips = ss.watchdog_trips;
+  v.fault = ss.fault;
+  if (ft) {
+    v.has_ft = true;
+    v.ft = *ft;
+  }
+  if (recorder) {
+    TickRecord r;
+    r.tick = n;
+    r.time = now;
+    r.master = ms.last_sample;
+    r.master_force = ms.force;
+    r.safety_state = static_cast<uint8_t>(v.state);
+    r.flags = ss.flags;
+    r.tool = robot_->tool_pose();
+    r.joints = v.joints;
+    r.environment_force = last_environment_force_;
+    if (ft) {
+      r.has_ft = true;
+      r.ft << ft->force, ft->torque;
+    }
+    recorder->tick(r);
+  }
+}
+
+}  // namespace acus::app
