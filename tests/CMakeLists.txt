@@ -30,6 +30,7 @@ acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp 
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp
+          app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 

@@ -152,6 +152,82 @@ TEST(Scenario, EveryShippedScenarioLoadsAndBuildsAModestModel) {
   EXPECT_GE(count, 2);
 }
 
+TEST(Scenario, TeleopAndSensorKeysInSiUnits) {
+  const ScenarioLoad r = parse_scenario(kBase + R"([teleop]
+operator = "virtual"
+motion_scale = 0.25
+rotation_scale = 0.5
+force_scale = 2
+force_limit_n = 8
+reaction_delay_ms = 200
+max_speed_mm_s = 50
+tremor_amplitude_mm = 0.2
+seed = 7
+[[teleop.waypoints]]
+time_s = 0
+position_mm = [0, 0, -30]
+[[teleop.waypoints]]
+time_s = 2
+position_mm = [10, 0, 30]
+roll_deg = 90
+pedal = true
+[devices.em_tracker]
+position_noise_rms_mm = 0.6
+reference_noise_rms_mm = 0.3
+dropout_probability = 0.1
+[devices.force_sensor]
+rate_hz = 500
+force_noise_n = 0.01
+torque_noise_n_mm = 0.5
+force_drift_n = 0.05
+torque_drift_n_mm = 0.2
+drift_time_s = 30
+force_range_n = 20
+torque_range_n_mm = 200
+seed = 3
+)", "t.toml");
+  ASSERT_TRUE(r.ok()) << r.error;
+  const Scenario& s = *r.scenario;
+  const TeleopParams& t = s.teleop;
+  EXPECT_TRUE(t.enabled);
+  EXPECT_EQ(t.operator_kind, "virtual");
+  EXPECT_EQ(t.robot, "needle-driver");
+  EXPECT_DOUBLE_EQ(t.motion_scale, 0.25);
+  EXPECT_DOUBLE_EQ(t.rotation_scale, 0.5);
+  EXPECT_DOUBLE_EQ(t.force_scale, 2.0);
+  EXPECT_DOUBLE_EQ(t.master.force_limit, 8.0);
+  EXPECT_DOUBLE_EQ(t.op.reaction_delay, 0.2);
+  EXPECT_DOUBLE_EQ(t.op.max_speed, 0.05);
+  EXPECT_DOUBLE_EQ(t.op.tremor_amplitude, 2e-4);
+  EXPECT_EQ(t.op.seed, 7u);
+  EXPECT_FALSE(t.path_from_procedure);
+  ASSERT_EQ(t.op.path.size(), 2u);
+  EXPECT_DOUBLE_EQ(t.op.path[1].time, 2.0);
+  EXPECT_DOUBLE_EQ(t.op.path[1].position.x(), 0.01);
+  EXPECT_DOUBLE_EQ(t.op.path[1].position.z(), 0.03);
+  EXPECT_DOUBLE_EQ(t.op.path[1].roll, M_PI / 2);
+  EXPECT_TRUE(t.op.path[1].buttons.pedal);
+  EXPECT_FALSE(t.op.path[0].buttons.pedal);
+  // RMS in 3-D = sqrt(3) x the per-coordinate standard deviation
+  EXPECT_DOUBLE_EQ(s.em_tracker.position_noise, 0.6e-3 / std::sqrt(3.0));
+  EXPECT_DOUBLE_EQ(s.em_tracker.reference_position_noise, 0.3e-3 / std::sqrt(3.0));
+  EXPECT_DOUBLE_EQ(s.em_tracker.dropout_probability, 0.1);
+  const devices::ForceSensorParams& f = s.force_sensor;
+  EXPECT_DOUBLE_EQ(f.rate, 500.0);
+  EXPECT_DOUBLE_EQ(f.force_noise, 0.01);
+  EXPECT_DOUBLE_EQ(f.torque_noise, 0.5e-3);
+  EXPECT_DOUBLE_EQ(f.force_drift, 0.05);
+  EXPECT_DOUBLE_EQ(f.torque_drift, 0.2e-3);
+  EXPECT_DOUBLE_EQ(f.drift_time, 30.0);
+  EXPECT_DOUBLE_EQ(f.force_range, 20.0);
+  EXPECT_DOUBLE_EQ(f.torque_range, 0.2);
+  EXPECT_EQ(f.seed, 3u);
+  // without [teleop] the scenario is not teleoperated
+  const ScenarioLoad plain = parse_scenario(kBase, "p.toml");
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(plain.scenario->teleop.enabled);
+}
+
 TEST(Scenario, ReadmeExamplesLoad) {
   std::ifstream in(shipped("README.md"));
   ASSERT_TRUE(in) << "no README";
@@ -363,7 +439,7 @@ INSTANTIATE_TEST_SUITE_P(
         // unknown keys, top level and nested
         BadCase{"UnknownTopLevelTable", kBase + "[neddle]\nbeams = 3\n",
                 "x.toml:9: unknown key 'neddle' (expected one of: scenario, simulation, phantom, "
-                "needle, interaction, procedure, targets, probes, devices, bench)"},
+                "needle, interaction, procedure, targets, probes, devices, teleop, bench)"},
         BadCase{
             "UnknownPhantomKey", "[scenario]\nname = \"x\"\n[phantom]\nsise_mm = [60, 60, 50]\n",
             "x.toml:4: unknown key 'phantom.sise_mm' (expected one of: size_mm, mesh, mesh_unit, "
@@ -374,7 +450,39 @@ INSTANTIATE_TEST_SUITE_P(
                 "thickness_mm, young_modulus_kpa, poisson_ratio, density_kg_m3, rayleigh_mass, "
                 "rayleigh_stiffness, puncture_force_n, cutting_force_n, friction_n_per_mm, rigid)"},
         BadCase{"UnknownDeviceTable", kBase + "[devices.ct_scanner]\nrate_hz = 1\n",
-                "x.toml:9: unknown key 'devices.ct_scanner' (expected one of: em_tracker)"},
+                "x.toml:9: unknown key 'devices.ct_scanner' (expected one of: em_tracker, force_sensor)"},
+        // teleoperation and sensor settings (issue 6)
+        BadCase{"TeleopUnknownOperator", kBase + "[teleop]\noperator = \"robot\"\n",
+                "x.toml:10: teleop.operator must be one of \"scripted\", \"virtual\", got \"robot\""},
+        BadCase{"TeleopScaleZero", kBase + "[teleop]\nmotion_scale = 0\n",
+                "x.toml:10: teleop.motion_scale must be > 0 and <= 10, got 0"},
+        BadCase{"TeleopRateNotAWholeNumberOfTicksPerStep",
+                kBase + "[teleop]\ndevice_rate_hz = 1050\n",
+                "x.toml:10: teleop.device_rate_hz must give a whole number of device ticks per "
+                "simulation step (simulation.time_step_ms = 10), got 1050 Hz"},
+        BadCase{"TeleopWaypointsOutOfOrder",
+                kBase + "[teleop]\n[[teleop.waypoints]]\ntime_s = 1\nposition_mm = [0, 0, 0]\n"
+                        "[[teleop.waypoints]]\ntime_s = 0.5\nposition_mm = [0, 0, 10]\n",
+                "x.toml:14: teleop.waypoints[1].time_s must be greater than the previous "
+                "waypoint's (1), got 0.5"},
+        BadCase{"TeleopWaypointOutsideTheMasterWorkspace",
+                kBase + "[teleop]\n[[teleop.waypoints]]\ntime_s = 0\nposition_mm = [0, 0, 0]\n"
+                        "[[teleop.waypoints]]\ntime_s = 1\nposition_mm = [0, 0, 70]\n",
+                "x.toml:15: teleop.waypoints[1].position_mm must be inside the master workspace "
+                "(radius 95 mm, |z| <= 65 mm), got [0, 0, 70]"},
+        BadCase{"TeleopOneWaypoint",
+                kBase + "[teleop]\n[[teleop.waypoints]]\ntime_s = 0\nposition_mm = [0, 0, 0]\n",
+                "x.toml:11: teleop.waypoints must have at least 2 entries, got 1"},
+        BadCase{"EmNoiseGivenTwice",
+                kBase + "[devices.em_tracker]\nposition_noise_mm = 0.1\nposition_noise_rms_mm = 0.3\n",
+                "x.toml:11: devices.em_tracker.position_noise_rms_mm cannot be given with "
+                "position_noise_mm (both set the tip noise: per coordinate, or as the 3-D RMS)"},
+        BadCase{"EmDropoutAboveOne", kBase + "[devices.em_tracker]\ndropout_probability = 1.5\n",
+                "x.toml:10: devices.em_tracker.dropout_probability must be >= 0 and <= 1, got 1.5"},
+        BadCase{"ForceSensorNegativeNoise", kBase + "[devices.force_sensor]\nforce_noise_n = -1\n",
+                "x.toml:10: devices.force_sensor.force_noise_n must be >= 0 and <= 100, got -1"},
+        BadCase{"ForceSensorZeroDriftTime", kBase + "[devices.force_sensor]\ndrift_time_s = 0\n",
+                "x.toml:10: devices.force_sensor.drift_time_s must be > 0 and <= 1e+06, got 0"},
         BadCase{
             "FirstUnknownKeyInFileOrder", kBase + "[needle]\nzz = 1\naa = 2\n",
             "x.toml:10: unknown key 'needle.zz' (expected one of: catalogue, catalogue_file, name, "

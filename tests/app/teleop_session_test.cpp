@@ -1,0 +1,294 @@
+// A teleoperated session (app/teleop_rig.h, app/session.h): the scripted operator drives the
+// needle driver through the in-memory link; the needle base follows the robot's tool; the force
+// fed back is the needle simulation's, scaled; a recorded session replays bit for bit, and a
+// changed master reading makes the replay diverge (so the comparison can fail).
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include "app/recording.h"
+#include "app/replay_commands.h"
+#include "app/scenario.h"
+#include "app/session.h"
+
+namespace acus::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A 20 mm gel cube; the tip starts 2 mm above it. The operator presses the pedal at 0.1 s and
+// moves the handle 36 mm up (+z) between 0.2 and 1.4 s: 18 mm at the needle (scale 0.5).
+const char* kScenario = R"([scenario]
+name = "teleop test"
+[simulation]
+refactor = "every-n"
+refactor_interval = 5
+[phantom]
+size_mm = [20, 20, 20]
+[phantom.generator]
+element_size_mm = 5
+refined_size_mm = 5
+depth_size_mm = 5
+[[phantom.layers]]
+name = "gel"
+thickness_mm = 20
+young_modulus_kpa = 25
+puncture_force_n = 0.3
+cutting_force_n = 0.2
+friction_n_per_mm = 0.02
+[procedure]
+standoff_mm = 2
+insertion_speed_mm_s = 10
+insertion_depth_mm = 15
+[[targets]]
+name = "T"
+position_mm = [0, 0, -15]
+[teleop]
+force_scale = 2
+reaction_delay_ms = 100
+[[teleop.waypoints]]
+time_s = 0
+position_mm = [0, 0, -18]
+[[teleop.waypoints]]
+time_s = 0.1
+position_mm = [0, 0, -18]
+pedal = true
+[[teleop.waypoints]]
+time_s = 0.2
+position_mm = [0, 0, -18]
+pedal = true
+[[teleop.waypoints]]
+time_s = 1.4
+position_mm = [0, 0, 18]
+pedal = true
+[[teleop.waypoints]]
+time_s = 1.8
+position_mm = [0, 0, 18]
+)";
+constexpr double kSeconds = 1.9;
+
+Scenario scenario() {
+  const ScenarioLoad load = parse_scenario(kScenario, "teleop-test.toml");
+  EXPECT_TRUE(load.ok()) << load.error;
+  return *load.scenario;
+}
+
+// One recorded session, shared by the tests (it takes a few seconds).
+class TeleopSession : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    path_ = (fs::temp_directory_path() / ("acus_teleop_" + std::to_string(::getpid()) + ".acrec"))
+                .string();
+    std::string error;
+    auto s = Session::create(scenario(), &error);
+    ASSERT_TRUE(s) << error;
+    ASSERT_EQ(s->status().mode, DriveMode::Teleop);
+    ASSERT_TRUE(s->start_recording(path_, &error)) << error;
+    s->run_until(kSeconds);
+    ASSERT_TRUE(s->finish_recording(&error)) << error;
+    final_status_ = new SessionStatus(s->status());
+    const RecordingLoad load = read_recording(path_);
+    ASSERT_TRUE(load.ok()) << load.error;
+    recording_ = new Recording(*load.recording);
+  }
+  static void TearDownTestSuite() {
+    fs::remove(path_);
+    delete recording_;
+    delete final_status_;
+  }
+  static std::string path_;
+  static Recording* recording_;
+  static SessionStatus* final_status_;
+};
+std::string TeleopSession::path_;
+Recording* TeleopSession::recording_ = nullptr;
+SessionStatus* TeleopSession::final_status_ = nullptr;
+
+TEST_F(TeleopSession, RecordsEveryTickAndStep) {
+  ASSERT_TRUE(recording_);
+  const Recording& r = *recording_;
+  EXPECT_EQ(r.steps.size(), 190u);
+  EXPECT_EQ(r.ticks.size(), 1900u);  // 1 kHz, 10 ticks per 10 ms step
+  for (size_t i = 0; i < r.ticks.size(); ++i) {
+    EXPECT_EQ(r.ticks[i].tick, static_cast<int64_t>(i) + 1);
+    EXPECT_DOUBLE_EQ(r.ticks[i].time, 1e-3 * static_cast<double>(i + 1));
+  }
+  EXPECT_EQ(r.header.robot, "needle-driver");
+  EXPECT_EQ(r.header.operator_kind, "scripted");
+  EXPECT_EQ(r.header.joint_count, 2u);
+  EXPECT_EQ(r.header.scenario_text, kScenario);
+  EXPECT_FALSE(r.events.empty());  // contact, puncture
+  // the force sensor samples every tick (1 kHz)
+  for (const TickRecord& t : r.ticks) EXPECT_TRUE(t.has_ft);
+  // the score in the end record is the session's
+  EXPECT_EQ(r.end.score.targeting_error, final_status_->score.targeting_error);
+  EXPECT_EQ(r.end.score.peak_force, final_status_->score.peak_force);
+}
+
+TEST_F(TeleopSession, NeedleBaseFollowsTheSlaveTool) {
+  ASSERT_TRUE(recording_);
+  const Recording& r = *recording_;
+  // the robot's base: the needle base at the scripted start (tip 2 mm above the entry point,
+  // needle 150 mm long, pointing down -z): x = -z_world
+  const Eigen::Vector3d dir(0, 0, -1);
+  const Pose world_from_robot = pose_from_z_axis(Eigen::Vector3d(0, 0, 0.002 + 0.150), dir);
+  for (const StepRecord& s : r.steps) {
+    const TickRecord& t = r.ticks[static_cast<size_t>(10 * s.step - 1)];  // the step's last tick
+    ASSERT_EQ(t.tick, 10 * s.step);
+    const Pose expected = world_from_robot * t.tool;
+    EXPECT_LT((s.needle_base.translation() - expected.translation()).norm(), 1e-15) << s.step;
+    EXPECT_LT((s.needle_base.linear() - expected.linear()).norm(), 1e-12) << s.step;
+  }
+  // motion scaling: the insertion joint moved half the master's travel since the pedal went
+  // down (tremor 0.1 mm at the master: 0.05 mm at the tool; motor lag at rest: none)
+  size_t engage = 0;
+  while (engage < r.ticks.size() && r.ticks[engage].safety_state != 2) ++engage;
+  ASSERT_LT(engage, r.ticks.size());
+  const size_t last_engaged = [&] {
+    size_t k = engage;
+    for (size_t i = engage; i < r.ticks.size(); ++i) {
+      if (r.ticks[i].safety_state == 2) k = i;
+    }
+    return k;
+  }();
+  const double master_travel = r.ticks[last_engaged].master.pose.translation().z() -
+                               r.ticks[engage].master.pose.translation().z();
+  EXPECT_NEAR(master_travel, 0.036, 2.5e-4);
+  EXPECT_NEAR(r.ticks.back().joints[0], 0.5 * master_travel, 1e-4);
+  // and the needle went in: 18 mm of travel from 2 mm above the surface
+  EXPECT_NEAR(final_status_->insertion_depth, 0.016, 1e-3);
+  EXPECT_EQ(final_status_->teleop.fault, "");
+}
+
+TEST_F(TeleopSession, MasterFeelsTheNeedleForceScaled) {
+  ASSERT_TRUE(recording_);
+  const Recording& r = *recording_;
+  // the master renders force_scale x the slave's force from the previous tick (the feedback
+  // takes one tick), at full gain once engaged for longer than the 40 ms ramp
+  int compared = 0;
+  double largest = 0.0;
+  int engaged_run = 0;
+  for (size_t i = 1; i < r.ticks.size(); ++i) {
+    engaged_run = (r.ticks[i].safety_state == 2 && r.ticks[i - 1].safety_state == 2) ? engaged_run + 1 : 0;
+    if (engaged_run < 50) continue;
+    const Eigen::Vector3d want = 2.0 * r.ticks[i - 1].environment_force;
+    EXPECT_LT((r.ticks[i].master_force - want).norm(), 1e-12) << "tick " << r.ticks[i].tick;
+    largest = std::max(largest, want.norm());
+    ++compared;
+  }
+  EXPECT_GT(compared, 800);
+  EXPECT_GT(largest, 0.3);  // the needle was felt (puncture force 0.3 N, doubled)
+  // the slave's force is the simulation's: the tick after a step re-solves the step's problem
+  // at a pose a few micrometres on, so it matches that step's base force (robot frame: the
+  // needle points along the robot's +z = world -z)
+  int matched = 0;
+  for (const StepRecord& s : r.steps) {
+    if (s.base_force.norm() < 0.1 || 10 * s.step >= static_cast<int64_t>(r.ticks.size())) continue;
+    const TickRecord& t = r.ticks[static_cast<size_t>(10 * s.step)];  // first tick after the step
+    const Pose world_from_robot =
+        pose_from_z_axis(Eigen::Vector3d(0, 0, 0.152), Eigen::Vector3d(0, 0, -1));
+    const Eigen::Vector3d in_robot = world_from_robot.linear().transpose() * s.base_force;
+    EXPECT_LT((t.environment_force - in_robot).norm(), 0.02 + 0.05 * in_robot.norm())
+        << "step " << s.step;
+    ++matched;
+  }
+  EXPECT_GT(matched, 20);
+}
+
+TEST_F(TeleopSession, ScoreAgreesWithTheRecordedSteps) {
+  ASSERT_TRUE(recording_);
+  const Recording& r = *recording_;
+  double peak = 0.0;
+  for (const StepRecord& s : r.steps) peak = std::max(peak, s.base_force.norm());
+  EXPECT_EQ(r.end.score.peak_force, peak);
+  EXPECT_EQ(r.end.score.targeting_error, (r.steps.back().tip - Eigen::Vector3d(0, 0, -0.015)).norm());
+  // engaged time: from the first to the last step whose ticks were engaged
+  int64_t first = -1, last = -1;
+  for (const TickRecord& t : r.ticks) {
+    if (t.safety_state != 2) continue;
+    const int64_t step = (t.tick + 9) / 10;
+    if (first < 0) first = step;
+    last = step;
+  }
+  EXPECT_NEAR(r.end.score.time, 0.01 * static_cast<double>(last - first), 1e-9);
+  EXPECT_GT(r.end.score.lateral_displacement, 0.0);
+}
+
+TEST_F(TeleopSession, ReplayReproducesTheTrajectoryBitForBit) {
+  ASSERT_TRUE(recording_);
+  std::string error;
+  int code = -1;
+  const auto r = replay_recording(*recording_, path_, std::nullopt, &error, &code);
+  ASSERT_TRUE(r) << error;
+  EXPECT_EQ(code, 0);
+  EXPECT_TRUE(r->identical());
+  EXPECT_EQ(r->steps, 190);
+  EXPECT_EQ(r->ticks, 1900);
+  EXPECT_EQ(r->max_tip_deviation, 0.0);
+  EXPECT_EQ(r->max_joint_deviation, 0.0);
+  EXPECT_EQ(r->score.targeting_error, recording_->end.score.targeting_error);
+  EXPECT_EQ(r->score.peak_force, recording_->end.score.peak_force);
+  EXPECT_EQ(r->score.lateral_displacement, recording_->end.score.lateral_displacement);
+  EXPECT_EQ(r->score.time, recording_->end.score.time);
+}
+
+TEST_F(TeleopSession, ReplayOfAChangedMasterReadingDiverges) {
+  ASSERT_TRUE(recording_);
+  Recording changed = *recording_;
+  // 1 mm more at the master from tick 1000 (step 100) on, while engaged
+  for (size_t i = 999; i < changed.ticks.size(); ++i) {
+    changed.ticks[i].master.pose.translation().z() += 0.001;
+  }
+  std::string error;
+  int code = -1;
+  const auto r = replay_recording(changed, path_, std::nullopt, &error, &code);
+  ASSERT_TRUE(r) << error;
+  EXPECT_EQ(code, 1);
+  EXPECT_FALSE(r->identical());
+  EXPECT_EQ(r->first_divergent_step, 100);
+  EXPECT_GT(r->max_tip_deviation, 2e-4);  // towards the extra 0.5 mm at the needle
+}
+
+TEST_F(TeleopSession, ReplayRefusesAScenarioThatDoesNotFit) {
+  ASSERT_TRUE(recording_);
+  Recording r = *recording_;
+  std::string text = r.header.scenario_text;
+  r.header.scenario_text = text.substr(0, text.find("[teleop]"));
+  std::string error;
+  int code = -1;
+  EXPECT_FALSE(replay_recording(r, "x.acrec", std::nullopt, &error, &code));
+  EXPECT_EQ(code, 2);
+  EXPECT_EQ(error, "x.acrec (recorded scenario): has no [teleop] table: nothing to replay into");
+  r.header.scenario_text = "[scenario]\nname = 3\n";
+  EXPECT_FALSE(replay_recording(r, "x.acrec", std::nullopt, &error, &code));
+  EXPECT_EQ(code, 2);
+  EXPECT_EQ(error, "x.acrec: the recorded scenario does not load: teleop-test.toml:2: "
+                   "scenario.name must be a non-empty string, got integer 3");
+}
+
+TEST(TeleopRig, DerivedPathClutchesWhenTheStrokeIsLongerThanTheMaster) {
+  Scenario s = scenario();
+  s.teleop.path_from_procedure = true;
+  s.procedure.standoff = 0.01;
+  s.procedure.insertion_depth = 0.08;  // 90 mm at the needle = 180 mm at the master: 2 strokes
+  const auto path = derived_operator_path(s);
+  double engaged_travel = 0.0;
+  int presses = 0;
+  for (size_t i = 1; i < path.size(); ++i) {
+    EXPECT_GT(path[i].time, path[i - 1].time - 1e-12);
+    EXPECT_LE(std::abs(path[i].position.z()), s.teleop.master.workspace_half_height);
+    if (path[i].buttons.pedal && path[i - 1].buttons.pedal) {
+      engaged_travel += path[i].position.z() - path[i - 1].position.z();
+    }
+    presses += path[i].buttons.pedal && !path[i - 1].buttons.pedal;
+  }
+  EXPECT_NEAR(engaged_travel, 0.18, 1e-12);
+  EXPECT_EQ(presses, 2);
+  EXPECT_FALSE(path.back().buttons.pedal);
+}
+
+}  // namespace
+}  // namespace acus::app
