@@ -27,7 +27,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // Loads the scenario and builds the session; prints the error and sets `code` on failure.
-std::unique_ptr<Session> open_session(const std::string& path, int* code) {
+std::unique_ptr<Session> open_session(const std::string& path, int* code,
+                                      const SessionOptions& options = {}) {
   ScenarioLoad load = load_scenario(path);
   if (!load.ok()) {
     std::cerr << "acus: " << load.error << "\n";
@@ -35,7 +36,7 @@ std::unique_ptr<Session> open_session(const std::string& path, int* code) {
     return nullptr;
   }
   std::string error;
-  auto session = Session::create(*load.scenario, &error);
+  auto session = Session::create(*load.scenario, &error, options);
   if (!session) {
     std::cerr << "acus: " << error << "\n";
     *code = kExitBadInput;
@@ -80,7 +81,10 @@ double procedure_duration(const std::string& scenario_path) {
 
 int cmd_gui(const std::string& scenario) {
   int code = 0;
-  auto session = open_session(scenario, &code);
+  // a teleoperated scenario: the window's keys drive a virtual master
+  SessionOptions gui_options;
+  gui_options.operator_kind = "virtual";
+  auto session = open_session(scenario, &code, gui_options);
   if (!session) return code;
   const char* display = std::getenv("DISPLAY");
   const char* wayland = std::getenv("WAYLAND_DISPLAY");

@@ -300,9 +300,16 @@ int run_gui(Session& session, std::string* error) {
     if (req.step && !pub.running) runner.post(RunnerCommand::Step);
     if (req.reset) runner.post(RunnerCommand::Reset);
     if (req.mode) {
-      runner.post(*req.mode == DriveMode::Manual ? RunnerCommand::Manual
-                                                 : RunnerCommand::Scripted);
+      runner.post(*req.mode == DriveMode::Manual   ? RunnerCommand::Manual
+                  : *req.mode == DriveMode::Teleop ? RunnerCommand::Teleop
+                                                   : RunnerCommand::Scripted);
     }
+    // the virtual master's pedal: the Controls checkbox or P
+    std::optional<bool> pedal = req.pedal;
+    if (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_P, false)) {
+      pedal = !pub.status.teleop.pedal;
+    }
+    if (pedal) runner.post(*pedal ? RunnerCommand::PedalDown : RunnerCommand::PedalUp);
     if (preset) {
       render::apply_preset(v.camera, *preset, snapshot.needle_base.linear().col(2).cast<float>());
       reframe = true;

@@ -80,6 +80,9 @@ void SimulationRunner::loop() {
         case RunnerCommand::Reset: session_.reset(); break;
         case RunnerCommand::Manual: session_.set_mode(DriveMode::Manual); break;
         case RunnerCommand::Scripted: session_.set_mode(DriveMode::Scripted); break;
+        case RunnerCommand::Teleop: session_.set_mode(DriveMode::Teleop); break;
+        case RunnerCommand::PedalDown: session_.set_pedal(true); break;
+        case RunnerCommand::PedalUp: session_.set_pedal(false); break;
       }
       changed = true;
     }

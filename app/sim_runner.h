@@ -28,7 +28,11 @@ struct Published {
 };
 
 /// A command from the UI, applied between steps.
-enum class RunnerCommand { Start, Pause, Toggle, Step, Reset, Manual, Scripted };
+enum class RunnerCommand {
+  Start, Pause, Toggle, Step, Reset, Manual, Scripted,
+  Teleop,                // teleoperated drive (a [teleop] scenario, from its start)
+  PedalDown, PedalUp     // the virtual master's pedal
+};
 
 /// A manual move of the needle base (Session::jog), applied between steps.
 struct Jog {

@@ -112,8 +112,46 @@ const char* layer_name(const sim::Snapshot& s, int layer) {
   return s.topology->layer_names[static_cast<size_t>(layer)].c_str();
 }
 
-// Rows of the Procedure panel, for its height.
+// Rows of the Procedure panel, for its height, and of its teleoperation and score part.
 constexpr float kProcedureLines = 10.5f;
+constexpr float kTeleopLines = 11.0f;
+
+// The teleoperation state and the training score (issue 6), under the Procedure table.
+void teleop_rows(const SessionStatus& status) {
+  const TeleopView& t = status.teleop;
+  const SessionScore& sc = status.score;
+  ImGui::Separator();
+  ImGui::TextDisabled("teleoperation");
+  if (ImGui::BeginTable("teleop", 2, ImGuiTableFlags_SizingFixedFit)) {
+    ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 140.0f);
+    ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
+    const std::string state(devices::to_string(t.state));
+    row("safety", "%s%s", state.c_str(), t.pedal ? ", pedal down" : "");
+    if (t.joints.size() >= 2 && t.robot == "needle-driver") {
+      row("insertion, roll", "%.1f mm, %.0f deg", units::to_mm(t.joints[0]),
+          units::to_deg(t.joints[1]));
+    }
+    row("master force", "%.2f N", t.master_force.norm());
+    if (!t.fault.empty()) row("fault", "%s", t.fault.c_str());
+    ImGui::EndTable();
+  }
+  ImGui::Separator();
+  ImGui::TextDisabled("%s", t.recording.empty() ? "score" : "score (recording)");
+  if (ImGui::BeginTable("score", 2, ImGuiTableFlags_SizingFixedFit)) {
+    ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 140.0f);
+    ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
+    if (!sc.valid) {
+      row_missing("targeting error", "no step yet");
+    } else {
+      row("targeting error", "%.2f mm", units::to_mm(sc.targeting_error));
+      row("  across the axis", "%.2f mm", units::to_mm(sc.lateral_targeting_error));
+      row("time engaged", "%.1f s", sc.time);
+      row("peak force", "%.2f N", sc.peak_force);
+      row("lateral tissue shift", "%.2f mm", units::to_mm(sc.lateral_displacement));
+    }
+    ImGui::EndTable();
+  }
+}
 constexpr float kControlsLines = 18.0f;
 
 // ---------------------------------------------------------------------------------------------
@@ -134,7 +172,12 @@ void procedure_panel(const UiFrame& f) {
     ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 140.0f);
     ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
     row("time, step", "%.2f s, %lld", status.time, static_cast<long long>(status.step));
-    row("drive", "%s", status.mode == DriveMode::Manual ? "manual (keyboard)" : "demo (scripted)");
+    row("drive", "%s",
+        status.mode == DriveMode::Manual   ? "manual (keyboard)"
+        : status.mode == DriveMode::Teleop ? (status.teleop.operator_kind == "virtual"
+                                                  ? "teleop (virtual master)"
+                                                  : "teleop (scripted)")
+                                           : "demo (scripted)");
     row("insertion depth", "%.1f mm", units::to_mm(status.insertion_depth));
     row("target depth", "%.1f mm", units::to_mm(status.target_depth));
     if (a.valid) {
@@ -155,6 +198,7 @@ void procedure_panel(const UiFrame& f) {
     }
     ImGui::EndTable();
   }
+  if (status.teleop.enabled) teleop_rows(status);
   for (const auto& w : a.warnings) {
     ImGui::TextColored(ImVec4(1.0f, 0.75f, 0.3f, 1.0f), "%s", w.c_str());
   }
@@ -426,13 +470,15 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   now.stages = std::max<size_t>(s.stages.size(), 1);
   now.layers = s.topology ? s.topology->layer_names.size() : 1;
   now.warnings = f.status->assistance.warnings.size();
+  now.teleop = f.status->teleop.enabled;
   now.display_width = display.x;
   now.display_height = display.y;
   const ImGuiCond cond = now == layout ? ImGuiCond_FirstUseEver : ImGuiCond_Always;
   layout = now;
 
   // left column, heights fitted to the content; the Log takes the rest
-  const float procedure = panel_height(kProcedureLines + static_cast<float>(now.warnings));
+  const float procedure = panel_height(kProcedureLines + static_cast<float>(now.warnings) +
+                                       (now.teleop ? kTeleopLines : 0.0f));
   const float timing = panel_height(5.5f + static_cast<float>(now.stages));
   const float scene = panel_height(3.5f + static_cast<float>(now.layers));
   float y = l.left_min.y;
@@ -493,14 +539,29 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   if (ImGui::Button("Reset", ImVec2(bw, 0.0f))) r.reset = true;
   ImGui::Text("%s, UI %.0f Hz", f.running ? "running" : "paused",
               static_cast<double>(ImGui::GetIO().Framerate));
-  int mode = f.status->mode == DriveMode::Manual ? 1 : 0;
+  int mode = f.status->mode == DriveMode::Manual ? 1 : f.status->mode == DriveMode::Teleop ? 2 : 0;
   ImGui::TextUnformatted("drive");
   ImGui::SameLine();
   if (ImGui::RadioButton("demo", &mode, 0)) r.mode = DriveMode::Scripted;
   ImGui::SameLine();
   if (ImGui::RadioButton("manual", &mode, 1)) r.mode = DriveMode::Manual;
-  ImGui::TextDisabled("W/S insert/retract, arrows lateral,");
-  ImGui::TextDisabled("Q/E rotate (any of them: manual)");
+  const TeleopView& tv = f.status->teleop;
+  if (tv.enabled) {
+    // teleoperation starts from the start pose: only at step 0 (after Reset)
+    ImGui::SameLine();
+    const bool can = f.status->step == 0 || f.status->mode == DriveMode::Teleop;
+    if (!can) ImGui::BeginDisabled();
+    if (ImGui::RadioButton("teleop", &mode, 2)) r.mode = DriveMode::Teleop;
+    if (!can) ImGui::EndDisabled();
+  }
+  if (tv.enabled && f.status->mode == DriveMode::Teleop && tv.operator_kind == "virtual") {
+    bool pedal = tv.pedal;
+    if (ImGui::Checkbox("pedal (P): engage", &pedal)) r.pedal = pedal;
+    ImGui::TextDisabled("W/S, arrows, Q/E move the master");
+  } else {
+    ImGui::TextDisabled("W/S insert/retract, arrows lateral,");
+    ImGui::TextDisabled("Q/E rotate (any of them: manual)");
+  }
   ImGui::Separator();
   static const std::pair<const char*, render::CameraPreset> kPresets[] = {
       {"front", render::CameraPreset::Front}, {"side", render::CameraPreset::Side},

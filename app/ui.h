@@ -59,6 +59,7 @@ struct PanelLayout {
   size_t stages = 0;             // rows of the Timing table
   size_t layers = 0;             // rows of the Scene table
   size_t warnings = 0;           // warning lines of the Procedure panel
+  bool teleop = false;           // the Procedure panel has its teleoperation and score part
   float display_width = -1.0f;   // [px]
   float display_height = -1.0f;  // [px]
   bool operator==(const PanelLayout&) const = default;
@@ -76,6 +77,7 @@ struct ControlRequests {
   bool reset = false;           // Reset clicked
   bool frame_view = false;      // Frame clicked (fit the tissue box in the view)
   std::optional<DriveMode> mode;               // a drive mode was picked
+  std::optional<bool> pedal;                   // the virtual master's pedal was set
   std::optional<render::CameraPreset> preset;  // a camera preset was picked
 };
 

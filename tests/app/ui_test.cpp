@@ -104,3 +104,51 @@ TEST(ManualMode, LateralKeysStayOrthogonalToATiltedNeedle) {
 
 }  // namespace
 }  // namespace acus::app
+
+namespace acus::app {
+namespace {
+
+// The Procedure panel grows a teleoperation and score part for a teleoperated session (issue 6),
+// and only then (the reference image of a plain scenario stays as it was).
+TEST(Panels, ProcedureShowsTeleoperationAndScoreWhenTeleoperated) {
+  ImGuiContext* ctx = ImGui::CreateContext();
+  ImGuiIO& io = ImGui::GetIO();
+  io.DisplaySize = ImVec2(1280.0f, 800.0f);
+  io.DeltaTime = 1.0f / 60.0f;
+  io.IniFilename = nullptr;
+  unsigned char* pixels = nullptr;
+  int w = 0, h = 0;
+  io.Fonts->GetTexDataAsRGBA32(&pixels, &w, &h);
+  SessionStatus status;
+  sim::Snapshot snapshot;
+  UiFrame f;
+  f.status = &status;
+  f.snapshot = &snapshot;
+  render::DrawOptions options;
+  PanelLayout layout;
+  auto procedure_height = [&] {
+    float height = 0.0f;
+    for (int frame = 0; frame < 2; ++frame) {  // the second frame has the placed size
+      ImGui::NewFrame();
+      draw_panels(f, options, layout);
+      if (ImGui::Begin("Procedure")) height = ImGui::GetWindowHeight();
+      ImGui::End();
+      ImGui::Render();
+    }
+    return height;
+  };
+  const float plain = procedure_height();
+  EXPECT_FALSE(layout.teleop);
+  status.teleop.enabled = true;
+  status.teleop.robot = "needle-driver";
+  status.teleop.joints = {0.02, 0.5};
+  status.score.valid = true;
+  status.score.targeting_error = 0.002;
+  const float teleop = procedure_height();
+  EXPECT_TRUE(layout.teleop);
+  EXPECT_NEAR(teleop - plain, 11.0f * ImGui::GetTextLineHeightWithSpacing(), 1.0f);
+  ImGui::DestroyContext(ctx);
+}
+
+}  // namespace
+}  // namespace acus::app
