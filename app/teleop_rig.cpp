@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "devices/needle_driver.h"
+#include "devices/raven_arm.h"
 #include "sim/core/units.h"
 
 namespace acus::app {
@@ -78,11 +79,11 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
   std::unique_ptr<TeleopRig> rig(new TeleopRig());
   rig->period_ = 1.0 / tp.device_rate;
   rig->world_from_robot_ = world_from_robot;
+  const double needed = scenario.procedure.standoff + scenario.procedure.insertion_depth;
 
   // the robot
   if (tp.robot == "needle-driver") {
     devices::NeedleDriverParams np;
-    const double needed = scenario.procedure.standoff + scenario.procedure.insertion_depth;
     if (needed > np.insertion.max + 1e-12) {
       if (error) {
         *error = scenario.path + ": procedure: standoff_mm + insertion_depth_mm = " +
@@ -92,6 +93,27 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
       return nullptr;
     }
     rig->robot_ = std::make_unique<devices::NeedleDriver>(np);
+  } else if (tp.robot == "raven") {
+    // the remote centre of motion on the entry point, the tool axis along the insertion; the
+    // insertion joint starts where the needle base is at the scripted start pose
+    devices::RavenArmParams rp;
+    const double length = scenario.model.needle.length;
+    const double start = -(scenario.procedure.standoff + length);
+    const double end = start + needed;
+    if (start < rp.insertion.min - 1e-12 || end > rp.insertion.max + 1e-12) {
+      if (error) {
+        *error = scenario.path + ": the Raven arm's insertion joint (" +
+                 std::to_string(units::to_mm(rp.insertion.min)) + " to " +
+                 std::to_string(units::to_mm(rp.insertion.max)) +
+                 " mm from the remote centre) cannot hold the needle base from " +
+                 std::to_string(units::to_mm(start)) + " to " + std::to_string(units::to_mm(end)) +
+                 " mm (needle.length_mm, procedure.standoff_mm, procedure.insertion_depth_mm)";
+      }
+      return nullptr;
+    }
+    rp.initial = {0.0, 0.0, start, 0.0};
+    rig->robot_ = std::make_unique<devices::RavenArm>(rp);
+    rig->world_from_robot_ = world_from_robot * Eigen::Translation3d(0.0, 0.0, -start);
   } else {
     if (error) *error = scenario.path + ": teleop.robot: '" + tp.robot + "' is not available";
     return nullptr;
@@ -128,7 +150,7 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
   rig->teleop_master_ =
       std::make_unique<devices::TeleopMaster>(mp, *rig->master_, *rig->master_end_);
   devices::NeedleForceSourceParams fp;
-  fp.world_from_robot = world_from_robot;
+  fp.world_from_robot = rig->world_from_robot_;
   rig->force_source_ = std::make_unique<devices::NeedleForceSource>(rig->mailbox_, fp);
   devices::TeleopSlaveParams sp;
   sp.period = rig->period_;

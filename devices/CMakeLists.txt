@@ -10,6 +10,7 @@ add_library(acus_devices
   haptic_master.cpp
   joint_servo.cpp
   needle_driver.cpp
+  raven_arm.cpp
   datagram_transport.cpp
   udp_transport.cpp
   timing_histogram.cpp

@@ -24,6 +24,7 @@ acus_test(devices_tests
           devices/teleop_safety_test.cpp devices/device_loop_test.cpp
           devices/udp_transport_test.cpp devices/force_sensor_test.cpp
           devices/needle_force_source_test.cpp
+          devices/raven_arm_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
 acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)

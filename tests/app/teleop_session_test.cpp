@@ -269,6 +269,40 @@ TEST_F(TeleopSession, ReplayRefusesAScenarioThatDoesNotFit) {
                    "scenario.name must be a non-empty string, got integer 3");
 }
 
+// The Raven-like arm as the slave: its remote centre of motion sits on the entry point, so the
+// needle axis passes through the entry point at every step while the master moves sideways.
+TEST(TeleopRig, RavenArmPivotsTheNeedleAboutTheEntryPoint) {
+  std::string text = kScenario;
+  text.replace(text.find("[teleop]\n"), 9, "[teleop]\nrobot = \"raven\"\n");
+  // the handle also moves 12 mm along +x (6 mm at the tool, a pivot of about 2.3 degrees)
+  const std::string from = "time_s = 1.4\nposition_mm = [0, 0, 18]";
+  text.replace(text.find(from), from.size(), "time_s = 1.4\nposition_mm = [12, 0, 18]");
+  const std::string hold = "time_s = 1.8\nposition_mm = [0, 0, 18]";
+  text.replace(text.find(hold), hold.size(), "time_s = 1.8\nposition_mm = [12, 0, 18]");
+  const ScenarioLoad load = parse_scenario(text, "raven.toml");
+  ASSERT_TRUE(load.ok()) << load.error;
+  std::string error;
+  auto s = Session::create(*load.scenario, &error);
+  ASSERT_TRUE(s) << error;
+  // at the start the needle base is where the scripted procedure starts it
+  EXPECT_LT((s->snapshot().needle_base.translation() - Eigen::Vector3d(0, 0, 0.152)).norm(), 1e-12);
+  double worst = 0.0, tilt = 0.0;
+  for (int i = 0; i < 190; ++i) {
+    s->step();
+    const Pose& b = s->snapshot().needle_base;
+    const Eigen::Vector3d z = b.linear().col(2);
+    worst = std::max(worst, (Eigen::Vector3d::Zero() - b.translation()).cross(z).norm());
+    tilt = std::max(tilt, std::acos(std::clamp(-z.z(), -1.0, 1.0)));
+  }
+  EXPECT_LT(worst, 1e-12);  // the axis through the entry point (0, 0, 0)
+  EXPECT_EQ(s->status().teleop.robot, "raven");
+  EXPECT_EQ(s->status().teleop.fault, "");
+  ASSERT_EQ(s->status().teleop.joints.size(), 4u);
+  // the tool moved 6 mm sideways at about 150 mm from the centre
+  EXPECT_NEAR(tilt, std::atan(0.006 / 0.134), 0.01);
+  EXPECT_GT(s->status().insertion_depth, 0.010);
+}
+
 TEST(TeleopRig, DerivedPathClutchesWhenTheStrokeIsLongerThanTheMaster) {
   Scenario s = scenario();
   s.teleop.path_from_procedure = true;
