@@ -187,7 +187,7 @@ TEST(Recording, TruncatedAnywhereIsRefusedNamingTheRecord) {
   EXPECT_EQ(error_of(cut), "s.acrec: not an Acus session recording (it does not start with "
                            "\"ACRECORD\")");
   // every cut is refused, none crashes
-  for (size_t n = 0; n < b.size(); n += 7) {
+  for (size_t n = 0; n < b.size(); ++n) {
     EXPECT_FALSE(parse_recording(std::span(b.data(), n), "s.acrec").ok()) << n;
   }
 }
@@ -198,9 +198,9 @@ TEST(Recording, CorruptBytesAreCaughtByTheChecksum) {
   b[at[3] + 40] ^= 0x10;  // inside tick 3's payload
   const std::string e = error_of(b);
   EXPECT_EQ(e.rfind("s.acrec: record 3 (byte " + std::to_string(at[3]) + "), tick: bad CRC (stored 0x", 0), 0u) << e;
-  // flipping any single byte after the preamble is caught
+  // flipping any single byte is caught
   const auto good = good_file();
-  for (size_t i = 16; i < good.size(); i += 13) {
+  for (size_t i = 0; i < good.size(); ++i) {
     auto d = good;
     d[i] ^= 0x01;
     EXPECT_FALSE(parse_recording(d, "s.acrec").ok()) << "byte " << i;
