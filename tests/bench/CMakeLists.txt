@@ -21,7 +21,9 @@ target_link_libraries(acus_collision_bench PRIVATE acus_sim benchmark::benchmark
                       benchmark::benchmark_main)
 
 # Teleoperation over loopback UDP: master read → slave command applied, round trip, and the
-# 1 kHz device loop's period (not part of ctest: run build/tests/bench/acus_teleop_bench).
+# 1 kHz device loop's period, alone and while the simulation steps on the other core (not part
+# of ctest: run build/tests/bench/acus_teleop_bench).
 add_executable(acus_teleop_bench teleop_bench.cpp)
-target_link_libraries(acus_teleop_bench PRIVATE acus_devices benchmark::benchmark
+target_link_libraries(acus_teleop_bench PRIVATE acus_devices acus_app_core benchmark::benchmark
                       benchmark::benchmark_main)
+target_compile_definitions(acus_teleop_bench PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -8,8 +8,14 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdio>
+#include <thread>
 #include <vector>
+
+#include "app/scenario.h"
+#include "app/session.h"
+#include "devices/needle_force_source.h"
 
 #include "devices/device_loop.h"
 #include "devices/haptic_master.h"
@@ -141,5 +147,82 @@ void BM_DeviceLoopPeriod(benchmark::State& state) {
   state.counters["late"] = static_cast<double>(s.late);
 }
 BENCHMARK(BM_DeviceLoopPeriod)->Arg(1)->Arg(0)->Iterations(1)->Unit(benchmark::kMillisecond);
+
+// The 1 kHz device loop while the needle simulation steps on the other core (issue 6 item 7):
+// master and slave over loopback UDP, the slave's force from NeedleForceSource (the haptic-rate
+// re-solve of the step's constraint problem, taken from the mailbox); the simulation thread
+// steps bench-needle.toml (needle 32 mm into the tissue after the scenario's warm-up) as fast as
+// it can and publishes every step's problem. 10 s of loop.
+void BM_DeviceLoopWithSimulation(benchmark::State& state) {
+  const acus::app::ScenarioLoad load =
+      acus::app::load_scenario(std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/bench-needle.toml");
+  if (!load.ok()) {
+    state.SkipWithError(load.error.c_str());
+    return;
+  }
+  std::string err;
+  auto session = acus::app::Session::create(*load.scenario, &err);
+  if (!session) {
+    state.SkipWithError(err.c_str());
+    return;
+  }
+  session->run_until(load.scenario->bench_warmup);  // untimed: the needle goes in first
+  HapticMailbox mailbox;
+  mailbox.publish(session->simulation());
+  NeedleForceSourceParams fp;
+  fp.world_from_robot = session->snapshot().needle_base;  // the tool's zero pose: the base now
+  NeedleForceSource source(mailbox, fp);
+  auto server = UdpTransport::listen(*parse_endpoint("127.0.0.1:0", true, &err), &err);
+  auto client = UdpTransport::connect(
+      *parse_endpoint("127.0.0.1:" + std::to_string(server->local_port()), false, &err), &err);
+  VirtualMaster m;
+  m.set_buttons({.pedal = true});
+  NeedleDriver d;
+  TeleopMaster master({}, m, *client);
+  TeleopSlave slave({}, d, *server, source.as_force_source());
+  DeviceLoopStats s;
+  std::atomic<bool> stop{false};
+  std::atomic<int64_t> steps{0};
+  double step_wall = 0.0;
+  for (auto _ : state) {
+    std::thread sim([&] {
+      const double t0 = monotonic_now();
+      while (!stop.load(std::memory_order_relaxed)) {
+        session->step();
+        mailbox.publish(session->simulation());
+        steps.fetch_add(1, std::memory_order_relaxed);
+      }
+      step_wall = (monotonic_now() - t0) / static_cast<double>(std::max<int64_t>(1, steps.load()));
+    });
+    DeviceLoopParams p;
+    p.realtime = state.range(0) != 0;
+    DeviceLoop loop(p, [&](double now) {
+      master.tick(now);
+      slave.tick(now);
+    });
+    loop.start();
+    const double until = monotonic_now() + 10.0;
+    while (monotonic_now() < until) {
+      timespec ts{0, 20'000'000};
+      nanosleep(&ts, nullptr);
+    }
+    loop.stop();
+    stop = true;
+    sim.join();
+    s = loop.stats();
+  }
+  state.counters["fifo"] = s.realtime;
+  state.counters["ticks"] = static_cast<double>(s.ticks);
+  state.counters["p50_us"] = s.period.p50 * 1e6;
+  state.counters["p99_us"] = s.period.p99 * 1e6;
+  state.counters["p999_us"] = s.period.p999 * 1e6;
+  state.counters["max_us"] = s.period.max * 1e6;
+  state.counters["late"] = static_cast<double>(s.late);
+  state.counters["skipped"] = static_cast<double>(s.skipped);
+  state.counters["sim_steps"] = static_cast<double>(steps.load());
+  state.counters["sim_step_ms"] = step_wall * 1e3;
+  state.counters["problems_taken"] = static_cast<double>(source.problems_taken());
+}
+BENCHMARK(BM_DeviceLoopWithSimulation)->Arg(1)->Arg(0)->Iterations(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
