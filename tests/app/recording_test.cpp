@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "devices/crc32.h"
@@ -305,6 +306,68 @@ TEST(Recording, ReplayCommandRefusesBadFilesWithExitCode2) {
                  "assets/scenarios/x.toml: missing required key 'phantom'\n");
   EXPECT_EQ(run_replay((dir / "missing.acrec").string(), &err), 2);
   EXPECT_NE(err.find("missing.acrec"), std::string::npos) << err;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace acus::app
+
+namespace acus::app {
+namespace {
+
+// Across processes: `acus run --record` then `acus replay`, each in its own process, agree bit
+// for bit (the replay's report says identical, and its score equals the run's report's).
+TEST(Recording, RunRecordThenReplayInAnotherProcess) {
+  const fs::path dir = fs::temp_directory_path() / ("acus_rr_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path scenario = dir / "small.toml";
+  std::ofstream(scenario) << R"([scenario]
+name = "small teleop"
+[simulation]
+refactor = "every-step"
+[phantom]
+size_mm = [20, 20, 20]
+[phantom.generator]
+element_size_mm = 5
+refined_size_mm = 5
+depth_size_mm = 5
+[[phantom.layers]]
+name = "gel"
+thickness_mm = 20
+young_modulus_kpa = 25
+puncture_force_n = 0.3
+[procedure]
+standoff_mm = 2
+insertion_speed_mm_s = 20
+insertion_depth_mm = 8
+[teleop]
+reaction_delay_ms = 50
+)";
+  auto sh = [&](const std::string& args) {
+    const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " +
+                            args + " >'" + (dir / "out").string() + "' 2>&1";
+    const int status = std::system(cmd.c_str());
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  };
+  const std::string rec = (dir / "s.acrec").string();
+  ASSERT_EQ(sh("run '" + scenario.string() + "' --record '" + rec + "' --report '" +
+               (dir / "run.json").string() + "'"),
+            0);
+  ASSERT_EQ(sh("replay '" + rec + "' --report '" + (dir / "replay.json").string() + "'"), 0);
+  auto json = [&](const char* name) {
+    std::ifstream in(dir / name);
+    return nlohmann::json::parse(in);
+  };
+  const nlohmann::json run = json("run.json"), replay = json("replay.json");
+  EXPECT_TRUE(replay["identical"].get<bool>());
+  EXPECT_EQ(replay["max_tip_deviation_m"].get<double>(), 0.0);
+  EXPECT_EQ(replay["steps"].get<int64_t>(), run["steps"].get<int64_t>());
+  EXPECT_GT(run["steps"].get<int64_t>(), 50);
+  for (const char* key : {"targeting_error_mm", "peak_force_n", "lateral_tissue_displacement_mm",
+                          "time_s"}) {
+    EXPECT_EQ(replay["score"][key].get<double>(), run["score"][key].get<double>()) << key;
+  }
+  EXPECT_GT(run["score"]["peak_force_n"].get<double>(), 0.1);  // the needle went in
   fs::remove_all(dir);
 }
 

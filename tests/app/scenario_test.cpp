@@ -472,7 +472,7 @@ INSTANTIATE_TEST_SUITE_P(
                 "(radius 95 mm, |z| <= 65 mm), got [0, 0, 70]"},
         BadCase{"TeleopOneWaypoint",
                 kBase + "[teleop]\n[[teleop.waypoints]]\ntime_s = 0\nposition_mm = [0, 0, 0]\n",
-                "x.toml:11: teleop.waypoints must have at least 2 entries, got 1"},
+                "x.toml:10: teleop.waypoints must have at least 2 entries, got 1"},
         BadCase{"EmNoiseGivenTwice",
                 kBase + "[devices.em_tracker]\nposition_noise_mm = 0.1\nposition_noise_rms_mm = 0.3\n",
                 "x.toml:11: devices.em_tracker.position_noise_rms_mm cannot be given with "
@@ -482,7 +482,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"ForceSensorNegativeNoise", kBase + "[devices.force_sensor]\nforce_noise_n = -1\n",
                 "x.toml:10: devices.force_sensor.force_noise_n must be >= 0 and <= 100, got -1"},
         BadCase{"ForceSensorZeroDriftTime", kBase + "[devices.force_sensor]\ndrift_time_s = 0\n",
-                "x.toml:10: devices.force_sensor.drift_time_s must be > 0 and <= 1e+06, got 0"},
+                "x.toml:10: devices.force_sensor.drift_time_s must be > 0 and <= 1000000, got 0"},
         BadCase{
             "FirstUnknownKeyInFileOrder", kBase + "[needle]\nzz = 1\naa = 2\n",
             "x.toml:10: unknown key 'needle.zz' (expected one of: catalogue, catalogue_file, name, "
