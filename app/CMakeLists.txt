@@ -24,6 +24,10 @@ add_library(acus_app_core
   experiments/truth_world.cpp
   experiments/inverse_fe_tracking.cpp
   experiments/force_events.cpp
+  score.cpp
+  recording.cpp
+  teleop_rig.cpp
+  replay_commands.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

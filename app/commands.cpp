@@ -27,7 +27,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // Loads the scenario and builds the session; prints the error and sets `code` on failure.
-std::unique_ptr<Session> open_session(const std::string& path, int* code) {
+std::unique_ptr<Session> open_session(const std::string& path, int* code,
+                                      const SessionOptions& options = {}) {
   ScenarioLoad load = load_scenario(path);
   if (!load.ok()) {
     std::cerr << "acus: " << load.error << "\n";
@@ -35,7 +36,7 @@ std::unique_ptr<Session> open_session(const std::string& path, int* code) {
     return nullptr;
   }
   std::string error;
-  auto session = Session::create(*load.scenario, &error);
+  auto session = Session::create(*load.scenario, &error, options);
   if (!session) {
     std::cerr << "acus: " << error << "\n";
     *code = kExitBadInput;
@@ -49,6 +50,7 @@ std::unique_ptr<Session> open_session(const std::string& path, int* code) {
 }
 
 double duration_of(const Scenario& s) {
+  if (s.teleop.enabled) return teleop_duration(s);
   const auto& p = s.procedure;
   return (p.standoff + p.insertion_depth) / p.insertion_speed;
 }
@@ -79,7 +81,10 @@ double procedure_duration(const std::string& scenario_path) {
 
 int cmd_gui(const std::string& scenario) {
   int code = 0;
-  auto session = open_session(scenario, &code);
+  // a teleoperated scenario: the window's keys drive a virtual master
+  SessionOptions gui_options;
+  gui_options.operator_kind = "virtual";
+  auto session = open_session(scenario, &code, gui_options);
   if (!session) return code;
   const char* display = std::getenv("DISPLAY");
   const char* wayland = std::getenv("WAYLAND_DISPLAY");
@@ -171,6 +176,13 @@ int cmd_run(const RunOptions& o) {
   auto session = open_session(o.scenario, &code);
   if (!session) return code;
   const double seconds = o.seconds > 0.0 ? o.seconds : duration_of(session->scenario());
+  if (o.record) {
+    std::string error;
+    if (!session->start_recording(*o.record, &error)) {
+      std::cerr << "acus: " << error << "\n";
+      return kExitBadInput;
+    }
+  }
   const auto t0 = Clock::now();
   std::vector<double> step_s;
   std::map<std::string, std::vector<double>> stage_s;
@@ -193,6 +205,13 @@ int cmd_run(const RunOptions& o) {
     constraint_not_converged += !snap.constraint_converged;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (o.record) {
+    std::string error;
+    if (!session->finish_recording(&error)) {
+      std::cerr << "acus: " << error << "\n";
+      return kExitFailure;
+    }
+  }
   const SessionStatus& st = session->status();
   const sim::Model& model = session->simulation().model();
 
@@ -209,6 +228,9 @@ int cmd_run(const RunOptions& o) {
                 units::to_mm(st.assistance.tip_target_distance),
                 units::to_mm(st.assistance.predicted_miss));
   }
+  std::cout.flush();
+  print_score(st.score, std::cout);
+  std::cout.flush();
 
   if (o.report) {
     nlohmann::json j;
@@ -250,6 +272,18 @@ int cmd_run(const RunOptions& o) {
                    {"paused", session->simulation().paused()},
                    {"problem", session->snapshot().problem},
                    {"retried_steps", session->simulation().retried_steps()}};
+    j["score"] = score_json(st.score);
+    if (st.teleop.enabled) {
+      j["teleop"] = {{"robot", st.teleop.robot},
+                     {"operator", st.teleop.operator_kind},
+                     {"state", std::string(devices::to_string(st.teleop.state))},
+                     {"ticks", st.teleop.ticks},
+                     {"commands_applied", st.teleop.commands_applied},
+                     {"clamped_commands", st.teleop.clamped_commands},
+                     {"watchdog_trips", st.teleop.watchdog_trips},
+                     {"joints", st.teleop.joints},
+                     {"fault", st.teleop.fault}};
+    }
     j["log"] = st.log;
     j["tip_trajectory"] = std::move(tip_trajectory);
     j["base_force"] = std::move(base_force);

@@ -24,6 +24,7 @@ acus_test(devices_tests
           devices/teleop_safety_test.cpp devices/device_loop_test.cpp
           devices/udp_transport_test.cpp devices/force_sensor_test.cpp
           devices/needle_force_source_test.cpp
+          devices/raven_arm_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
 acus_test(guidance_tests
   SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
@@ -34,6 +35,7 @@ acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp
           app/experiment_test.cpp app/force_events_experiment_test.cpp
+          app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 
