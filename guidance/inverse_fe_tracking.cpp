@@ -160,11 +160,16 @@ Assistance InverseFeTracker::update(const Measurements& m) {
   drive.head<3>() -= path_.point_at(s_next) - t;
   drive.tail<3>() -= set_.eta * (path_.tangent_at(s_next) - tau);
   Eigen::Matrix<double, 6, 1> dx = damped_least_squares(j, drive, set_.damping);
-  // limits per step, translation and rotation each on its own (a noisy direction must not
-  // throttle the insertion)
-  const double st = dx.head<3>().norm() / set_.max_translation;
+  // limits per step, each on its own: the advance along the needle axis, the sideways motion
+  // and the rotation (a noisy lateral error or direction must not throttle the insertion)
+  const Eigen::Vector3d axis = m.base_pose.linear().col(2);
+  const double along = dx.head<3>().dot(axis);
+  Eigen::Vector3d side = dx.head<3>() - along * axis;
+  const double sa = std::abs(along) / set_.max_translation;
+  const double ss = side.norm() / set_.max_translation;
   const double sr = dx.tail<3>().norm() / set_.max_rotation;
-  if (st > 1.0) dx.head<3>() /= st;
+  if (ss > 1.0) side /= ss;
+  dx.head<3>() = side + axis * (sa > 1.0 ? along / sa : along);
   if (sr > 1.0) dx.tail<3>() /= sr;
   command_ = apply_twist(m.base_pose, dx);
   last_.controller_seconds = std::chrono::duration<double>(Clock::now() - t0).count();

@@ -61,7 +61,7 @@ struct InverseFeSettings {
                                    // the loop tolerates a model Jacobian that is off
   double damping = 0.02;           // μ of the damped least squares (of J's scale, 1 ≈ rigid)
   double speed = 0.005;            // advance of the reference along the curve [m/s]
-  double max_translation = 0.2e-3; // per control step [m]
+  double max_translation = 0.2e-3; // per control step, along the needle and sideways each [m]
   double max_rotation = 0.004;     // per control step [rad]
   double observer_gain = 0.2;      // α of the offset filter per EM sample (0, 1]
   double stale_after = 0.15;       // tip measurement age that stops the motion [s]

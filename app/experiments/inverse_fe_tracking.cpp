@@ -69,6 +69,7 @@ double depth_of(const Scenario& s, const Eigen::Vector3d& tip) {
 
 struct RunResult {
   double mean_error = 0.0, max_error = 0.0;  // [m]
+  double shortfall = 0.0;                    // plan left ahead of the tip at the end [m]
   std::vector<double> depth, error;          // per step (inside) [m]
   std::vector<Eigen::Vector3d> tip_path;     // truth tip, every step
   std::vector<double> controller_ms, sweeps, rows;
@@ -162,6 +163,7 @@ RunResult run_once(const Scenario& truth, const Scenario& model_scenario,
     out.max_error = std::max(out.max_error, dist);
   }
   out.mean_error = count > 0 ? sum / count : 0.0;
+  out.shortfall = plan.length() - plan.closest(world->truth().needle_tip);
   return out;
 }
 
@@ -194,7 +196,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
     scale_stiffness(model, c.mismatch);
     std::optional<guidance::PolylinePath> plan = make_plan(model, error);
     if (!plan) return kExitFailure;
-    std::vector<double> means, maxes;
+    std::vector<double> means, maxes, shortfalls;
     std::vector<RunResult> runs;
     for (int r = 0; r < o.runs; ++r) {
       RunResult rr = run_once(*truth, model, *plan, c.closed_loop, run_seed(o.seed, r, case_index));
@@ -204,6 +206,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
       }
       means.push_back(rr.mean_error * 1e3);
       maxes.push_back(rr.max_error * 1e3);
+      shortfalls.push_back(rr.shortfall * 1e3);
       all_controller_ms.insert(all_controller_ms.end(), rr.controller_ms.begin(),
                                rr.controller_ms.end());
       all_sweeps.insert(all_sweeps.end(), rr.sweeps.begin(), rr.sweeps.end());
@@ -233,8 +236,16 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
     } else {
       mean_row.note = max_row.note = "no tracking: the baseline";
     }
+    const auto [sm, ss] = mean_std(shortfalls);
+    ExperimentRow short_row;
+    short_row.case_name = std::string(c.name) + ": plan left at the end";
+    short_row.ours_mean = sm;
+    short_row.ours_std = ss;
+    short_row.runs = o.runs;
+    short_row.note = "along the curve, when the procedure's time is up; not in the paper";
     result.rows.push_back(mean_row);
     result.rows.push_back(max_row);
+    result.rows.push_back(short_row);
 
     if (!o.out_dir.empty()) {
       // the plan and each run's tip path in the insertion plane (x against depth)
