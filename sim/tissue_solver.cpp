@@ -1,6 +1,7 @@
 #include "sim/tissue_solver.h"
 
 #include <Eigen/CholmodSupport>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Sparse>
 #include <algorithm>
 #include <array>
@@ -34,6 +35,11 @@ extern "C" void openblas_set_num_threads(int) __attribute__((weak));
 // thread alone; it is a per-thread setting in libgomp, so every thread that calls CHOLMOD sets
 // it (serial_openmp below).
 extern "C" void omp_set_max_active_levels(int) __attribute__((weak));
+
+// The SIMD lanes of the block product (Lanes below) are internal to this file and never cross a
+// non-inlined call, so GCC's note that passing them by value would change the ABI without
+// AVX-512 does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
 
 namespace acus::sim {
 
@@ -412,6 +418,232 @@ inline void diag_block(double* out, const double* wi, double lm, double mu) {
 // a >= b, an off-diagonal block its 9 entries
 constexpr int kElementEntries = 78;
 
+// Solutions kept for the initial guess (see Impl::history_guess), one SIMD lane each.
+constexpr int kHistory = 8;
+typedef double Lanes __attribute__((vector_size(kHistory * sizeof(double)), aligned(8)));
+
+inline Lanes load_lanes(const double* p) {
+  Lanes v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+inline void store_lanes(double* p, const Lanes& v) { std::memcpy(p, &v, sizeof v); }
+
+// y += K x for kHistory vectors at once, x and y interleaved per DOF (x[kHistory * (3 node + c) +
+// lane], fixed nodes included): the element-by-element product of matrix_free_product with the
+// lanes side by side, so that one pass over the element data serves every vector and the
+// arithmetic runs on whole SIMD registers. K = Σ_e (ck + cb β_e) K_e(R_e).
+void block_stiffness_generic(const ElementOp* op, int n_el, double ck, double cb,
+                             const double* x, double* y) {
+  constexpr int L = kHistory;
+  for (int e = 0; e < n_el; ++e) {
+    const ElementOp& o = op[e];
+    const double sc = ck + cb * o.beta;
+    const double la = sc * o.vl, mu = sc * o.vm;
+    const double* w = o.w.data();
+    const double* xn[4];
+    double* yn[4];
+    for (int k = 0; k < 4; ++k) {
+      xn[k] = x + 3 * L * o.node[k];
+      yn[k] = y + 3 * L * o.node[k];
+    }
+    for (int l = 0; l < L; ++l) {
+      double pm[3][3];
+      for (int i = 0; i < 3; ++i) {
+        const double a0 = xn[0][L * i + l];
+        const double e1 = xn[1][L * i + l] - a0, e2 = xn[2][L * i + l] - a0,
+                     e3 = xn[3][L * i + l] - a0;
+        for (int j = 0; j < 3; ++j) pm[i][j] = e1 * w[j] + e2 * w[3 + j] + e3 * w[6 + j];
+      }
+      const double lt = la * (pm[0][0] + pm[1][1] + pm[2][2]);
+      const double sxx = lt + 2.0 * mu * pm[0][0], syy = lt + 2.0 * mu * pm[1][1],
+                   szz = lt + 2.0 * mu * pm[2][2];
+      const double sxy = mu * (pm[0][1] + pm[1][0]), syz = mu * (pm[1][2] + pm[2][1]),
+                   szx = mu * (pm[2][0] + pm[0][2]);
+      for (int k = 0; k < 3; ++k) {
+        const double* gk = w + 3 * k;
+        const double f0 = sxx * gk[0] + sxy * gk[1] + szx * gk[2];
+        const double f1 = sxy * gk[0] + syy * gk[1] + syz * gk[2];
+        const double f2 = szx * gk[0] + syz * gk[1] + szz * gk[2];
+        yn[k + 1][l] += f0;
+        yn[k + 1][L + l] += f1;
+        yn[k + 1][2 * L + l] += f2;
+        yn[0][l] -= f0;
+        yn[0][L + l] -= f1;
+        yn[0][2 * L + l] -= f2;
+      }
+    }
+  }
+}
+
+#if ACUS_X86_KERNELS
+// the same with AVX2 + FMA, four lanes per register
+__attribute__((target("avx2,fma"))) void block_stiffness_avx2(const ElementOp* op, int n_el,
+                                                               double ck, double cb,
+                                                               const double* x, double* y) {
+  constexpr int L = kHistory;
+  static_assert(L % 4 == 0, "whole registers");
+  for (int e = 0; e < n_el; ++e) {
+    const ElementOp& o = op[e];
+    const double sc = ck + cb * o.beta;
+    const __m256d la = _mm256_set1_pd(sc * o.vl), mu = _mm256_set1_pd(sc * o.vm),
+                  mu2 = _mm256_set1_pd(2.0 * sc * o.vm);
+    const double* w = o.w.data();
+    for (int h = 0; h < L; h += 4) {
+      const double* x0 = x + 3 * L * o.node[0] + h;
+      const double* x1 = x + 3 * L * o.node[1] + h;
+      const double* x2 = x + 3 * L * o.node[2] + h;
+      const double* x3 = x + 3 * L * o.node[3] + h;
+      __m256d pm[3][3];  // P = Σ_k (p_k - p_0) g_kᵀ
+      for (int i = 0; i < 3; ++i) {
+        const __m256d a0 = _mm256_loadu_pd(x0 + L * i);
+        const __m256d e1 = _mm256_sub_pd(_mm256_loadu_pd(x1 + L * i), a0);
+        const __m256d e2 = _mm256_sub_pd(_mm256_loadu_pd(x2 + L * i), a0);
+        const __m256d e3 = _mm256_sub_pd(_mm256_loadu_pd(x3 + L * i), a0);
+        for (int j = 0; j < 3; ++j) {
+          pm[i][j] = _mm256_fmadd_pd(
+              e3, _mm256_broadcast_sd(w + 6 + j),
+              _mm256_fmadd_pd(e2, _mm256_broadcast_sd(w + 3 + j),
+                              _mm256_mul_pd(e1, _mm256_broadcast_sd(w + j))));
+        }
+      }
+      const __m256d lt =
+          _mm256_mul_pd(la, _mm256_add_pd(_mm256_add_pd(pm[0][0], pm[1][1]), pm[2][2]));
+      const __m256d sxx = _mm256_fmadd_pd(mu2, pm[0][0], lt);
+      const __m256d syy = _mm256_fmadd_pd(mu2, pm[1][1], lt);
+      const __m256d szz = _mm256_fmadd_pd(mu2, pm[2][2], lt);
+      const __m256d sxy = _mm256_mul_pd(mu, _mm256_add_pd(pm[0][1], pm[1][0]));
+      const __m256d syz = _mm256_mul_pd(mu, _mm256_add_pd(pm[1][2], pm[2][1]));
+      const __m256d szx = _mm256_mul_pd(mu, _mm256_add_pd(pm[2][0], pm[0][2]));
+      __m256d s0 = _mm256_setzero_pd(), s1 = s0, s2 = s0;
+      for (int k = 0; k < 3; ++k) {
+        const __m256d g0 = _mm256_broadcast_sd(w + 3 * k), g1 = _mm256_broadcast_sd(w + 3 * k + 1),
+                      g2 = _mm256_broadcast_sd(w + 3 * k + 2);
+        const __m256d f0 =
+            _mm256_fmadd_pd(szx, g2, _mm256_fmadd_pd(sxy, g1, _mm256_mul_pd(sxx, g0)));
+        const __m256d f1 =
+            _mm256_fmadd_pd(syz, g2, _mm256_fmadd_pd(syy, g1, _mm256_mul_pd(sxy, g0)));
+        const __m256d f2 =
+            _mm256_fmadd_pd(szz, g2, _mm256_fmadd_pd(syz, g1, _mm256_mul_pd(szx, g0)));
+        double* yk = y + 3 * L * o.node[k + 1] + h;
+        _mm256_storeu_pd(yk, _mm256_add_pd(_mm256_loadu_pd(yk), f0));
+        _mm256_storeu_pd(yk + L, _mm256_add_pd(_mm256_loadu_pd(yk + L), f1));
+        _mm256_storeu_pd(yk + 2 * L, _mm256_add_pd(_mm256_loadu_pd(yk + 2 * L), f2));
+        s0 = _mm256_add_pd(s0, f0);
+        s1 = _mm256_add_pd(s1, f1);
+        s2 = _mm256_add_pd(s2, f2);
+      }
+      double* y0 = y + 3 * L * o.node[0] + h;
+      _mm256_storeu_pd(y0, _mm256_sub_pd(_mm256_loadu_pd(y0), s0));
+      _mm256_storeu_pd(y0 + L, _mm256_sub_pd(_mm256_loadu_pd(y0 + L), s1));
+      _mm256_storeu_pd(y0 + 2 * L, _mm256_sub_pd(_mm256_loadu_pd(y0 + 2 * L), s2));
+    }
+  }
+}
+#endif
+
+// The pass over the DOFs of the history guess: with q = A v per DOF (stiffness part qa from
+// the block product plus the mass term m v), t = T q (the lanes' combinations, 8 x 8, row o the
+// o-th backward difference) and the sums G += t tᵀ, g += b t. The rows of the DOFs are given by
+// `rows` (kHistory * (3 node + c) for free DOF i = 0, 1, ...) with their mass terms `mt`.
+struct GramInput {
+  const double* qa;       // stiffness part of A v, interleaved
+  const double* va;       // the solutions v, interleaved
+  const int* rows;        // per free DOF: its row offset in qa, va
+  const double* mt;       // per free DOF: its mass term
+  const double* b;        // right-hand side, per free DOF
+  int n;                  // free DOFs
+  const double* t;        // T, row-major kHistory x kHistory
+};
+
+void gram_generic(const GramInput& in, double* gram, double* gb) {
+  constexpr int L = kHistory;
+  for (int i = 0; i < in.n; ++i) {
+    const double* qa = in.qa + in.rows[i];
+    const double* va = in.va + in.rows[i];
+    double q[L], t[L];
+    for (int l = 0; l < L; ++l) q[l] = qa[l] + in.mt[i] * va[l];
+    for (int o = 0; o < L; ++o) {
+      double acc = 0.0;
+      for (int l = 0; l < L; ++l) acc += in.t[L * o + l] * q[l];
+      t[o] = acc;
+    }
+    for (int j = 0; j < L; ++j) {
+      gb[j] += in.b[i] * t[j];
+      for (int l = 0; l < L; ++l) gram[L * j + l] += t[j] * t[l];
+    }
+  }
+}
+
+#if ACUS_X86_KERNELS
+__attribute__((target("avx2,fma"))) void gram_avx2(const GramInput& in, double* gram,
+                                                    double* gb) {
+  constexpr int L = kHistory;
+  static_assert(L == 8, "two registers per row");
+  // T's columns (tc[l] = T[., l]) as pairs of registers, G's rows and g as accumulators
+  alignas(32) double tcol[L][L];
+  for (int l = 0; l < L; ++l) {
+    for (int o = 0; o < L; ++o) tcol[l][o] = in.t[L * o + l];
+  }
+  __m256d g_lo[L], g_hi[L];
+  for (int j = 0; j < L; ++j) g_lo[j] = g_hi[j] = _mm256_setzero_pd();
+  __m256d b_lo = _mm256_setzero_pd(), b_hi = b_lo;
+  alignas(32) double q[L], t[L];
+  for (int i = 0; i < in.n; ++i) {
+    const double* qa = in.qa + in.rows[i];
+    const double* va = in.va + in.rows[i];
+    const __m256d m = _mm256_set1_pd(in.mt[i]);
+    _mm256_store_pd(q, _mm256_fmadd_pd(m, _mm256_loadu_pd(va), _mm256_loadu_pd(qa)));
+    _mm256_store_pd(q + 4, _mm256_fmadd_pd(m, _mm256_loadu_pd(va + 4), _mm256_loadu_pd(qa + 4)));
+    __m256d t_lo = _mm256_setzero_pd(), t_hi = t_lo;
+    for (int l = 0; l < L; ++l) {
+      const __m256d ql = _mm256_broadcast_sd(q + l);
+      t_lo = _mm256_fmadd_pd(ql, _mm256_load_pd(tcol[l]), t_lo);
+      t_hi = _mm256_fmadd_pd(ql, _mm256_load_pd(tcol[l] + 4), t_hi);
+    }
+    _mm256_store_pd(t, t_lo);
+    _mm256_store_pd(t + 4, t_hi);
+    for (int j = 0; j < L; ++j) {
+      const __m256d tj = _mm256_broadcast_sd(t + j);
+      g_lo[j] = _mm256_fmadd_pd(tj, t_lo, g_lo[j]);
+      g_hi[j] = _mm256_fmadd_pd(tj, t_hi, g_hi[j]);
+    }
+    const __m256d bi = _mm256_set1_pd(in.b[i]);
+    b_lo = _mm256_fmadd_pd(bi, t_lo, b_lo);
+    b_hi = _mm256_fmadd_pd(bi, t_hi, b_hi);
+  }
+  for (int j = 0; j < L; ++j) {
+    _mm256_storeu_pd(gram + L * j, g_lo[j]);
+    _mm256_storeu_pd(gram + L * j + 4, g_hi[j]);
+  }
+  _mm256_storeu_pd(gb, b_lo);
+  _mm256_storeu_pd(gb + 4, b_hi);
+}
+#endif
+
+using Gram = void (*)(const GramInput&, double*, double*);
+
+Gram pick_gram() {
+#if ACUS_X86_KERNELS
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return &gram_avx2;
+#endif
+  return &gram_generic;
+}
+
+using BlockStiffness = void (*)(const ElementOp*, int, double, double, const double*, double*);
+
+BlockStiffness pick_block_stiffness() {
+#if ACUS_X86_KERNELS
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+    return &block_stiffness_avx2;
+  }
+#endif
+  return &block_stiffness_generic;
+}
+
 }  // namespace
 
 struct TissueSolver::Impl {
@@ -479,10 +711,17 @@ struct TissueSolver::Impl {
   bool want_refresh = true;              // the factor in use is getting stale
   std::atomic<int> async_factorisations{0};
 
-  // the last solutions of the formula history_key, newest first (see extrapolate)
-  std::array<Eigen::VectorXd, 3> sol_hist;
-  int history = 0;
+  // the last kHistory solutions of the formula history_key (see history_guess), interleaved
+  // per DOF: hist[kHistory * (3 node + c) + slot], zero for fixed DOFs and empty slots; slots
+  // are filled in turn, so the `history` filled ones are 0 .. history-1 and hist_head - 1 is
+  // the newest
+  std::vector<double> hist, hist_a;       // solutions and (block product scratch) A times them
+  int history = 0, hist_head = 0;
   double history_key = -1.0;
+  BlockStiffness block_stiffness = pick_block_stiffness();
+  Gram gram = pick_gram();
+  std::vector<int> free_rows;             // per free DOF: its row in hist, hist_a
+  Eigen::VectorXd free_mt;                // per free DOF: the mass term of A
   int guess_skip = 0, guess_backoff = 1;  // steps without trying the guess after it failed
   bool direct_single = false;            // the next direct answer from the float factor copy
 
@@ -1119,31 +1358,142 @@ struct TissueSolver::Impl {
     }
   }
 
-  // The initial guess from the last solutions of the same formula: quadratic extrapolation
-  // (linear with two, the last one with one). The tissue moves smoothly from step to step, so
-  // this guess is much closer than the stale factor's answer, whose error grows with the
-  // factor's age (measured with the bench indenter: relative residual ~7e-4 per step of age
-  // for F⁻¹ b, ~1e-8 for the extrapolation), and it costs no triangular solve.
-  bool extrapolate(Eigen::VectorXd& x) const {
-    if (history == 0) return false;
-    if (history >= 3) {
-      x = 3.0 * sol_hist[0] - 3.0 * sol_hist[1] + sol_hist[2];
-    } else if (history == 2) {
-      x = 2.0 * sol_hist[0] - sol_hist[1];
-    } else {
-      x = sol_hist[0];
+  // The initial guess from the last solutions of the same formula: the combination x = V c of
+  // the last kHistory solutions V that minimises the residual |b - A V c|. The tissue moves
+  // smoothly from step to step, so the span holds the polynomial extrapolations (quadratic
+  // extrapolation: relative residual ~1e-8 with the bench indenter, against ~7e-4 per step of
+  // age for the stale factor's F⁻¹ b), and the extra solutions let the combination cancel
+  // part of the last solves' own errors (measured at 28k DOF: 1e-9 .. 4e-9 with 8 solutions,
+  // 1e-8 .. 4e-8 for the quadratic extrapolation; the PCG tolerance is 1e-8). A V comes from
+  // one block product over the elements (every solution in its own SIMD lane, at the cost of
+  // about two single products) and the small least-squares problem from its normal
+  // equations in the basis (v_newest, v_j - v_newest), whose Gram matrix is much better
+  // conditioned than that of the raw solutions, all in one pass over the DOFs. x and the
+  // residual r = b - A x come out together; the residual is the one of the exact products,
+  // up to rounding in the combination, which is bounded and required far below the tolerance.
+  // Returns the relative residual, or a negative number when there is no guess.
+  double history_guess(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (history == 0) return -1.0;
+    constexpr int L = kHistory;
+    // A V (stiffness part element by element, the mass part per DOF)
+    hist_a.assign(hist.size(), 0.0);
+    block_stiffness(op.data(), static_cast<int>(op.size()), coef.ck, coef.cb, hist.data(),
+                    hist_a.data());
+    // the filled slots from the newest back: slot[a] holds the solution a steps old
+    const int nh = history;
+    int slot[L];
+    for (int a = 0; a < nh; ++a) slot[a] = (hist_head + 2 * L - 1 - a) % L;
+    // Gram matrix G = Dᵀ D and Dᵀ b of D = A [v_0, ∇v_0, ∇²v_0, ...] (backward differences of
+    // the solutions, newest first), accumulated row by row. The differences are formed per
+    // entry before the products are summed, so the small high-order columns keep their
+    // relative precision (the raw solutions are nearly parallel: their normal equations lose
+    // the directions that matter at the tolerance's level).
+    double tm[L * L] = {};  // T: row o = the o-th backward difference of the lanes
+    for (int o = 0; o < nh; ++o) {
+      double binom = 1.0;
+      for (int a = 0; a <= o; ++a) {
+        tm[L * o + slot[a]] = (a & 1) ? -binom : binom;
+        binom = binom * (o - a) / (a + 1);
+      }
     }
-    return true;
+    if (free_rows.empty()) {
+      for (int j = 0; j < 3 * n_nodes; ++j) {
+        if (dof[j] >= 0) free_rows.push_back(L * j);
+      }
+    }
+    free_mt.resize(n_free);
+    for (int node = 0; node < n_nodes; ++node) {
+      const double mt = mass_term(coef, node);
+      for (int k = 0; k < 3; ++k) {
+        if (dof[3 * node + k] >= 0) free_mt[dof[3 * node + k]] = mt;
+      }
+    }
+    double gram_flat[L * L] = {};
+    double gb[L] = {};
+    gram(GramInput{hist_a.data(), hist.data(), free_rows.data(), free_mt.data(), b.data(), n_free,
+                   tm},
+         gram_flat, gb);
+    auto gram_at = [&](int j, int l) { return gram_flat[L * j + l]; };
+    // solve G c = Dᵀ b, scaled to a unit diagonal; directions the normal equations cannot
+    // resolve (eigenvalues below 1e-14 of the largest) are dropped
+    Eigen::MatrixXd g(nh, nh);
+    Eigen::VectorXd rhs_c(nh), scale(nh);
+    for (int j = 0; j < nh; ++j) {
+      scale[j] = gram_at(j, j) > 0.0 ? 1.0 / std::sqrt(gram_at(j, j)) : 0.0;
+    }
+    for (int j = 0; j < nh; ++j) {
+      rhs_c[j] = scale[j] * gb[j];
+      for (int l = 0; l <= j; ++l) g(j, l) = g(l, j) = scale[j] * scale[l] * gram_at(j, l);
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(g);
+    if (eig.info() != Eigen::Success) return -1.0;
+    const Eigen::VectorXd& lam = eig.eigenvalues();
+    const double lmax = lam.maxCoeff();
+    Eigen::VectorXd proj = eig.eigenvectors().transpose() * rhs_c;
+    for (int j = 0; j < nh; ++j) proj[j] = lam[j] > 1e-14 * lmax ? proj[j] / lam[j] : 0.0;
+    const Eigen::VectorXd cd = (eig.eigenvectors() * proj).cwiseProduct(scale);
+    // back to the raw solutions: x = Σ_o c_o (T v)_o = Σ_l (Tᵀ c)_l v_l
+    Lanes a = {};
+    for (int o = 0; o < nh; ++o) {
+      for (int l = 0; l < L; ++l) a[l] += tm[L * o + l] * cd[o];
+    }
+    // x, r = b - A x and the rounding bound of the combination
+    Lanes aabs = a;
+    for (int j = 0; j < L; ++j) aabs[j] = std::abs(a[j]);
+    double err = 0.0;
+    x.resize(n_free);
+    r.resize(n_free);
+    for (int node = 0; node < n_nodes; ++node) {
+      for (int k = 0; k < 3; ++k) {
+        const int i = dof[3 * node + k];
+        if (i < 0) continue;
+        const size_t row = static_cast<size_t>(L) * (3 * node + k);
+        const Lanes v = load_lanes(hist.data() + row);
+        const Lanes q = load_lanes(hist_a.data() + row) + free_mt[i] * v;
+        const Lanes av = a * v, aq = a * q, aqa = aabs * q;
+        double sx = 0.0, sq = 0.0, sa = 0.0;
+        for (int j = 0; j < L; ++j) {
+          sx += av[j];
+          sq += aq[j];
+          sa += std::abs(aqa[j]);
+        }
+        x[i] = sx;
+        r[i] = b[i] - sq;
+        err = std::max(err, sa);
+      }
+    }
+    const double bnorm = b.norm();
+    const double res = r.norm() / bnorm;
+    // |rounding of r| <= ~L eps Σ_j |a_j| |A v_j| per entry: trusted only far below the
+    // tolerance (otherwise the residual is recomputed from x)
+    const double bound = 2.0 * L * std::numeric_limits<double>::epsilon() * err *
+                         std::sqrt(static_cast<double>(n_free)) / bnorm;
+    if (bound > 1e-3 * settings.cg_tolerance) {
+      product(x, r);
+      r = b - r;
+      return r.norm() / bnorm;
+    }
+    return res;
+  }
+
+  void clear_history() {
+    history = 0;
+    hist_head = 0;
   }
 
   void push_history(const Eigen::VectorXd& x, double key) {
-    if (key != history_key) {
+    constexpr int L = kHistory;
+    if (key != history_key || history == 0) {
       history = 0;
+      hist_head = 0;
       history_key = key;
+      hist.assign(static_cast<size_t>(L) * 3 * n_nodes, 0.0);
     }
-    std::rotate(sol_hist.rbegin(), sol_hist.rbegin() + 1, sol_hist.rend());
-    sol_hist[0] = x;
-    history = std::min(history + 1, 3);
+    for (int j = 0; j < 3 * n_nodes; ++j) {
+      hist[static_cast<size_t>(L) * j + hist_head] = dof[j] >= 0 ? x[dof[j]] : 0.0;
+    }
+    hist_head = (hist_head + 1) % L;
+    history = std::min(history + 1, L);
   }
 
   // PCG on A preconditioned by the (rotation-corrected) factor from the extrapolated guess, or
@@ -1163,10 +1513,7 @@ struct TissueSolver::Impl {
     bool guessed = false;
     if (guess_skip > 0) {
       --guess_skip;
-    } else if (key == history_key && extrapolate(x)) {
-      product(x, r);
-      r = b - r;
-      res = r.norm() / bnorm;
+    } else if (key == history_key && (res = history_guess(b, x)) >= 0.0) {
       guessed = res <= kGuessAcceptable;
       // at rest the solutions are noise and the guess is useless: try it again later, less
       // and less often while it keeps failing (not while the history is still filling: the
@@ -1277,7 +1624,7 @@ struct TissueSolver::Impl {
 
   bool finish(const Eigen::VectorXd& x, double key, TissueSolveReport& rep) {
     if (!check_finite(x, rep)) {
-      history = 0;
+      clear_history();
       return false;
     }
     push_history(x, key);
@@ -1510,7 +1857,7 @@ void TissueSolver::reset_rotations(const State& s) {
                                : Eigen::Quaterniond::Identity();
   }
   m.pass_valid = false;
-  m.history = 0;  // a rolled-back state: the last solutions no longer lead up to it
+  m.clear_history();  // a rolled-back state: the last solutions no longer lead up to it
 }
 
 int TissueSolver::find_bad_element(const State& s) const {

@@ -268,6 +268,11 @@ TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
     for (int k = 0; k < 60; ++k) {
       sim.step(StepInputs{Pose::Identity()});
       EXPECT_FALSE(sim.paused()) << sim.last_report().problem;
+      // every answer meets the PCG tolerance, also the steps that take the history guess
+      // (the combination of the last solutions) without any iteration
+      if (pol == RefactorPolicy::Async) {
+        EXPECT_LE(sim.last_report().residual, p.solver.tissue.cg_tolerance) << "step " << k;
+      }
       *cg += sim.last_report().cg_iterations;
     }
     return Eigen::Matrix3Xd(sim.state().x - sim.model().mesh.nodes);
