@@ -335,11 +335,6 @@ constexpr double kSingleDirectResidual = 1e-5;
 // (measured: assembling 1.15 ms, one sparse product 0.17 ms, one matrix-free product 0.33 ms)
 constexpr int kMatrixFreeIterations = 7;
 
-// from an extrapolated guess, the stale factor is asked to be replaced once its PCG iteration
-// reduces the residual by less than this factor (a fresh factor: ~1e-3; the reduction grows
-// with the factor's age, ~7e-4 per step with the bench indenter). Until then the worker rests,
-// which leaves the memory bandwidth to the step's bandwidth-bound triangular solves.
-constexpr double kRefreshReduction = 0.05;
 
 // the stale factor is asked to be replaced once its direct answer's residual passes this fraction
 // of the PCG tolerance (before it starts to cost iterations); at rest it is never replaced
@@ -1607,13 +1602,15 @@ struct TissueSolver::Impl {
       rep.solve_seconds += since(t2);
       return finish(x, key, rep);
     }
-    // A factor is replaced when it costs iterations. From the extrapolated guess (moving
-    // tissue) one iteration is usual whatever the factor's age, and the factor's quality shows
-    // in how much that iteration reduces the residual; from the factor's own answer (at rest),
-    // in that answer's residual.
-    const bool stale =
-        from_guess ? (it > 1 || reduction > kRefreshReduction)
-                   : (it > 0 || first > kRefreshFraction * settings.cg_tolerance);
+    // A factor is replaced when it costs iterations: from the history guess (moving tissue)
+    // when one iteration was not enough; from the factor's own answer (at rest), when that
+    // answer's residual nears the tolerance. The history guess leaves the stale factor only
+    // the components the last solutions do not span, on which its first iteration reduces the
+    // residual by 0.1 .. 0.6 whatever its age (measured at 28k DOF, ages 20 .. 80 steps), so
+    // that reduction no longer tells its age; refactorising for it kept the worker busy all
+    // the time, competing with the step for the two cores and the memory bandwidth.
+    const bool stale = from_guess ? it > 1
+                                  : (it > 0 || first > kRefreshFraction * settings.cg_tolerance);
     if (async && (want_refresh || stale)) {
       want_refresh = true;
       async_submit(key);
