@@ -905,10 +905,47 @@ void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
   t.get_integer("seed", em.seed, Range::at_least(0));
 }
 
+// [dorileo]: seed 001's protocol (assets/scenarios/README.md).
+void read_dorileo(const Reader& t, const Scenario& s, DorileoProtocol& d) {
+  t.allow_only({"tissue_stiffness_n_per_mm", "model_stiffness_factor",
+                "model_needle_modulus_factor", "step_mm", "relaxation_s", "steer_s",
+                "target_depths_mm", "unsteered_runs", "mode", "pivot", "roll_deg",
+                "max_steering_angle_deg"});
+  t.get_number("tissue_stiffness_n_per_mm", d.tissue_stiffness, 1e3, Range::above(0),
+               Need::Required);
+  t.get_number("model_stiffness_factor", d.model_stiffness_factor, 1.0,
+               Range::above(0).at_most(10));
+  t.get_number("model_needle_modulus_factor", d.model_needle_modulus_factor, 1.0,
+               Range::above(0).at_most(10));
+  t.get_number("step_mm", d.step, units::kMm, Range::at_least(5).at_most(200));
+  t.get_number("relaxation_s", d.relaxation, 1.0, Range::at_least(0).at_most(60));
+  t.get_number("steer_s", d.steer_time, 1.0, Range::above(0).at_most(60));
+  if (const auto it = t.item("target_depths_mm", Need::Required)) {
+    Checker& c = t.checker();
+    if (const auto items = c.array(*it, "an array of 1 to 100 numbers", 1, 100)) {
+      for (const Item& e : *items) {
+        // a target inside the phantom (generated box) and within the needle's reach
+        double max_depth = s.model.needle.length / units::kMm;
+        if (!s.model.mesh_file) max_depth = std::min(max_depth, s.model.phantom.size.z() / units::kMm);
+        const std::optional<double> v = c.number(e, Range::above(0).below(max_depth));
+        if (!v) break;
+        d.target_depths.push_back(*v * units::kMm);
+      }
+    }
+  }
+  t.get_integer("unsteered_runs", d.unsteered_runs, Range::at_least(0).at_most(100));
+  std::size_t mode = 0, pivot = 0;
+  if (t.get_choice("mode", mode, {"2d", "3d"})) d.three_d = mode == 1;
+  if (t.get_choice("pivot", pivot, {"entry", "tip"})) d.pivot_at_tip = pivot == 1;
+  t.get_number("roll_deg", d.roll, units::kDeg, Range::at_least(-360).at_most(360));
+  t.get_number("max_steering_angle_deg", d.max_steering_angle, units::kDeg,
+               Range::above(0).at_most(45));
+}
+
 void read_scenario(const Reader& root, Scenario& s) {
   root.allow_only(
       {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
-       "devices", "bench"});
+       "devices", "bench", "dorileo"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
   if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
@@ -935,6 +972,7 @@ void read_scenario(const Reader& root, Scenario& s) {
     probe_names.push_back(p.name);
     s.probe_lines.push_back(t.line("name"));
   }
+  if (const auto t = root.table("dorileo")) read_dorileo(*t, s, s.dorileo.emplace());
   if (const auto devices = root.table("devices")) {
     devices->allow_only({"em_tracker"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);

@@ -29,6 +29,24 @@ struct Target {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();  // [m]
 };
 
+/// [dorileo]: seed 001's steering protocol (app/experiments/dorileo_steering.cpp). The method's
+/// own parameters before the model mismatch factors are applied.
+struct DorileoProtocol {
+  double tissue_stiffness = 490.0;         // Kt the method is given [N/m]
+  double model_stiffness_factor = 1.3;     // mismatch: the method's Kt = this × tissue_stiffness
+  double model_needle_modulus_factor = 0.9;  // mismatch: the method's needle E = this × the truth's
+  double step = 0.03;                      // insertion step [m]
+  double relaxation = 0.5;                 // pause after each step and after steering [s]
+  double steer_time = 0.5;                 // duration of the lateral base motion [s]
+  std::vector<double> target_depths;       // one steered insertion per depth [m]
+  int unsteered_runs = 1;                  // reference insertions without assistance
+  bool three_d = false;                    // "2d": the bevel plane; "3d": two fixed planes
+  bool pivot_at_tip = true;                // "tip" (default, the paper's φ) or "entry": the point
+                                           // the base turns about
+  double roll = 0.0;                       // axial rotation of the needle (bevel) [rad]
+  double max_steering_angle = 0.0872664626;  // [rad]
+};
+
 /// A whole scenario.
 struct Scenario {
   std::string path;                 // the file it came from
@@ -38,6 +56,7 @@ struct Scenario {
   ProcedureParams procedure;
   std::vector<Target> targets;
   devices::EmTrackerParams em_tracker;
+  std::optional<DorileoProtocol> dorileo;  // [dorileo], seed 001's protocol (optional)
   double bench_warmup = 0.0;        // [bench] warmup_s: untimed simulated seconds of acus bench
   std::vector<int> probe_lines;     // line of each [[probes]] entry, for build-time messages
   std::vector<int> prescribed_lines;  // line of each [[phantom.prescribed]] entry

@@ -8,7 +8,8 @@
 
 namespace acus::app::experiments {
 
-// int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
-//                          std::string* error);   (issue 7.1, seed 001)
+/// Seed 001's protocol (issue 7.1): app/experiments/dorileo_steering.cpp.
+int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
+                         std::string* error);
 
 }  // namespace acus::app::experiments

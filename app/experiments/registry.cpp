@@ -6,8 +6,9 @@ namespace acus::app {
 
 const std::vector<ExperimentInfo>& experiment_registry() {
   static const std::vector<ExperimentInfo> list = {
-      // {"dorileo-steering", "001", "adaptive deflection model ...", 1,
-      //  experiments::run_dorileo_steering},
+      {"dorileo-steering", "001",
+       "adaptive deflection model, entry-point suggestion and lateral steering (Table 1, 2)",
+       18, experiments::run_dorileo_steering},
   };
   return list;
 }
