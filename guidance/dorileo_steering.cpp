@@ -116,6 +116,14 @@ PlanePoint DorileoSteering::to_plane(const Eigen::Vector3d& w, int k) const {
   return PlanePoint(d.dot(lateral_[k]), d.dot(axis_));
 }
 
+Eigen::Vector3d DorileoSteering::effective_base(const Eigen::Vector3d& b) const {
+  // the base the tip's path behaves as if it had: the lateral part of the base's motion since
+  // the node, scaled by the steering efficacy (b itself for the paper's k = 1)
+  Eigen::Vector3d moved = b - base_at_node_;
+  moved -= moved.dot(axis_) * axis_;
+  return b + (p_.steering_efficacy - 1.0) * moved;
+}
+
 void DorileoSteering::init(const Measurements& m) {
   entry_ = m.entry_point;
   axis_ = m.insertion_direction.normalized();
@@ -134,6 +142,7 @@ void DorileoSteering::init(const Measurements& m) {
   last_base_ = m.base_pose;
   still_since_ = m.time;
   base_depth_at_node_ = (b - entry_).dot(axis_);
+  base_at_node_ = b;
   step_base_frozen_ = false;
   const double length = std::max(1e-3, (m.tip->position - b).dot(axis_));
   kn_ = needle_stiffness(p_.needle_young_modulus,
@@ -165,11 +174,13 @@ Assistance DorileoSteering::update(const Measurements& m) {
   last_base_ = base;
   // the step in progress starts from the base as it is at the end of the pause (after steering)
   const double base_depth = (b - entry_).dot(axis_);
+  if (measured_nodes() == 0) base_at_node_ = b;  // before the insertion: positioning, not steering
   if (!step_base_frozen_) {
     if (base_depth - base_depth_at_node_ > 1e-3) {
       step_base_frozen_ = true;
     } else {
-      for (int k = 0; k < 2; ++k) plane_[k].set_step_base(to_plane(b, k));
+      const Eigen::Vector3d be = effective_base(b);
+      for (int k = 0; k < 2; ++k) plane_[k].set_step_base(to_plane(be, k));
     }
   }
 
@@ -200,6 +211,7 @@ Assistance DorileoSteering::update(const Measurements& m) {
           p_.needle_young_modulus,
           needle_second_moment(p_.needle_outer_diameter, p_.needle_inner_diameter), length);
       base_depth_at_node_ = base_depth;
+      base_at_node_ = b;
       step_base_frozen_ = false;
       sum_.setZero();
       samples_ = 0;
@@ -217,7 +229,7 @@ Assistance DorileoSteering::update(const Measurements& m) {
 void DorileoSteering::fill_prediction(const Measurements& m, Assistance& a) const {
   const double kt = p_.tissue_stiffness;
   const int planes = p_.three_d ? 2 : 1;
-  const Eigen::Vector3d b = m.base_pose.translation();
+  const Eigen::Vector3d b = effective_base(m.base_pose.translation());
   const PlanePoint t0 = to_plane(m.target, 0);
 
   if (measured_nodes() == 0) {
@@ -298,7 +310,22 @@ void DorileoSteering::fill_prediction(const Measurements& m, Assistance& a) cons
     return;
   }
   // the base moves laterally so that the axis pivots about N_i by φ: at the base's depth the
-  // line through N_i and the moved L_F is shifted by φ·(B_y − N_y) (B is above the tip)
+  // line through N_i and the moved L_F is shifted by φ·(B_y − N_y) (B is above the tip); with
+  // a steering efficacy k < 1 (extension) the base turns by φ/k
+  const double gain = 1.0 / p_.steering_efficacy;
+  phi[0] *= gain;
+  phi[1] *= gain;
+  mag *= gain;
+  if (mag > p_.max_steering_angle) {
+    a.warnings.push_back(fmt("steering clipped to the %.2f deg limit (the efficacy %.2f asks "
+                             "for %.2f deg)",
+                             p_.max_steering_angle * 180.0 / kPi, p_.steering_efficacy,
+                             mag * 180.0 / kPi));
+    const double f = p_.max_steering_angle / mag;
+    phi[0] *= f;
+    phi[1] *= f;
+    mag = p_.max_steering_angle;
+  }
   Eigen::Vector3d shift = Eigen::Vector3d::Zero(), turn_axis = Eigen::Vector3d::Zero();
   for (int k = 0; k < planes; ++k) {
     shift += lateral_[k] * (phi[k] * (bases[k].y() - nodes[k].y()));

@@ -147,6 +147,12 @@ struct DorileoParams {
   double max_steering_angle = 0.0872664626;  // larger φ is clipped with a warning [rad] (5°)
   double angle_tolerance = 0.00087266;       // smaller φ: no steering suggested [rad] (0.05°)
   double path_step = 0.002;                  // spacing of predicted path points [m]
+  double steering_efficacy = 1.0;            // fraction of a base turn about N_i that the tip's
+                                             // path follows (1: the paper's rigid pivot). An
+                                             // Acus extension, not in seed 001: with k < 1 the
+                                             // base turns by φ/k and the axis the model uses
+                                             // turns by k times the base's turn; measured by a
+                                             // lateral manipulation test (cf. seed 001 Fig. 5)
 };
 
 /// The seed-001 steering assistant.
@@ -170,6 +176,7 @@ class DorileoSteering final : public Assistant {
   void init(const Measurements& m);
   PlanePoint to_plane(const Eigen::Vector3d& w, int k) const;
   void fill_prediction(const Measurements& m, Assistance& a) const;
+  Eigen::Vector3d effective_base(const Eigen::Vector3d& b) const;
 
   DorileoParams p_;
   bool initialised_ = false;
@@ -185,6 +192,7 @@ class DorileoSteering final : public Assistant {
   int samples_ = 0;
   double first_sample_time_ = 0.0;
   double base_depth_at_node_ = 0.0;                   // base depth when the node was taken [m]
+  Eigen::Vector3d base_at_node_ = Eigen::Vector3d::Zero();  // base when the node was taken [m]
   bool step_base_frozen_ = true;                      // the step in progress has begun
 };
 

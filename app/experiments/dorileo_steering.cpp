@@ -143,6 +143,23 @@ class InsertionRun {
     return true;
   }
 
+  // Holds for `seconds` and returns the mean of the fresh EM tip samples meanwhile.
+  std::optional<Eigen::Vector3d> hold_and_measure(double seconds) {
+    const int n = std::max(1, static_cast<int>(std::lround(seconds / world_->time_step())));
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (int k = 0; k < n; ++k) {
+      if (!step(base_)) return std::nullopt;
+      const guidance::Measurements m = measurements();
+      if (m.tip_fresh) {
+        sum += m.tip->position;
+        ++count;
+      }
+    }
+    if (count == 0) return std::nullopt;
+    return Eigen::Vector3d(sum / count);
+  }
+
   // Holds until the assistant has measured a new node (at most `limit` seconds).
   bool wait_for_node(double limit) {
     const int before = assistant_.measured_nodes();
@@ -206,9 +223,11 @@ void score(const std::vector<Eigen::Vector3d>& tips, const Eigen::Vector3d& entr
 }
 
 // One insertion, steered or not.
+// With `test_turn` != 0 (unsteered only) the base turns by that angle about the tip at the
+// first pause: the lateral manipulation test that measures the steering efficacy.
 DorileoInsertion run_insertion(const Scenario& s, const DorileoProtocol& d,
                                const DorileoParams& params, double depth, bool steered,
-                               uint64_t seed, std::string* error) {
+                               uint64_t seed, std::string* error, double test_turn = 0.0) {
   DorileoInsertion out;
   out.steered = steered;
   out.target_depth = depth;
@@ -266,6 +285,13 @@ DorileoInsertion run_insertion(const Scenario& s, const DorileoProtocol& d,
     }
     const guidance::Assistance& a = run.assistance();
     if (steered) run.note_warnings();
+    if (test_turn != 0.0 && run.assistant().measured_nodes() == 1) {
+      out.test_turn_depth = n.y();
+      const Eigen::Vector3d axis = dir.cross(run.assistant().lateral_axis(0));
+      if (!run.turn(run.measurements().tip->position, axis, test_turn, d.steer_time)) {
+        return fail("test turn");
+      }
+    }
     if (steered && a.suggestion.lateral_angle > 0.0 && !a.stale) {
       // the lateral base motion of §2.2: the base moves by the suggested translation, turning
       // about the entry point (an RCM at the skin) or about the tip (the paper's pivot)
@@ -284,7 +310,10 @@ DorileoInsertion run_insertion(const Scenario& s, const DorileoProtocol& d,
     next = run.assistance().suggestion.insertion;
     if (!(next > 0.0)) break;
   }
-  if (!run.hold(0.1)) return fail("final hold");
+  const std::optional<Eigen::Vector3d> final_tip = run.hold_and_measure(0.25);
+  if (!final_tip) return fail("final hold");
+  out.final_lateral = (*final_tip - run.entry()).dot(run.assistant().lateral_axis(0));
+  out.final_depth = (*final_tip - run.entry()).dot(dir);
   for (int k = 0; k < 2; ++k) out.h[k] = run.assistant().plane(k).h_history();
   out.warnings = run.warnings();
   score(run.tips(), pr.entry_point, dir, target, run.assistant().lateral_axis(0), out);
@@ -328,7 +357,6 @@ bool write_case_plots(const DorileoCaseReport& rep, const PaperCase& pc, bool th
   paths.title = std::string("seed 001, ") + pc.label + ": truth tip paths";
   paths.x_label = "lateral offset from the target in the image plane [mm]";
   paths.y_label = "depth below the surface [mm] (negative down)";
-  int colour = 0;
   auto add_path = [&](const DorileoInsertion& r, bool first, const char* what) {
     PlotSeries ser;
     ser.label = first ? what : "";
@@ -340,10 +368,10 @@ bool write_case_plots(const DorileoCaseReport& rep, const PaperCase& pc, bool th
     ser.rgb = plot_colour(r.steered ? 0 : 1);
     ser.style = r.steered ? PlotSeries::Style::Line : PlotSeries::Style::Dashed;
     paths.series.push_back(ser);
-    ++colour;
   };
   for (size_t k = 0; k < rep.unsteered.size(); ++k) add_path(rep.unsteered[k], k == 0, "unsteered");
   for (size_t k = 0; k < rep.steered.size(); ++k) add_path(rep.steered[k], k == 0, "steered");
+  // (the extension's paths are in the error plot only, to keep this one readable)
   PlotSeries targets;
   targets.label = "targets";
   targets.style = PlotSeries::Style::Points;
@@ -373,6 +401,15 @@ bool write_case_plots(const DorileoCaseReport& rep, const PaperCase& pc, bool th
     ours.x.push_back(static_cast<double>(k + 1));
     ours.y.push_back(e[k]);
   }
+  const std::vector<double> e2 = errors_of(rep.steered_efficacy, three_d);
+  PlotSeries ext;
+  ext.label = "Acus + steering efficacy (extension)";
+  ext.style = PlotSeries::Style::Points;
+  ext.rgb = plot_colour(1);
+  for (size_t k = 0; k < e2.size(); ++k) {
+    ext.x.push_back(static_cast<double>(k + 1));
+    ext.y.push_back(e2[k]);
+  }
   paper.label = "paper (Table 1 / 2)";
   paper.style = PlotSeries::Style::Points;
   paper.rgb = plot_colour(2);
@@ -381,6 +418,7 @@ bool write_case_plots(const DorileoCaseReport& rep, const PaperCase& pc, bool th
     paper.y.push_back(pc.per_run[k]);
   }
   errs.series = {ours, paper};
+  if (!ext.x.empty()) errs.series.push_back(ext);
   if (!write_plot_png(errs, stem + "-errors.png", &error)) {
     result.warnings.push_back(error);
     return false;
@@ -439,7 +477,8 @@ double surface_stiffness_test(const Scenario& s, uint64_t seed, std::string* err
 }
 
 int run_dorileo_case(const std::string& scenario_file, int steered_runs, int unsteered_runs,
-                     uint64_t seed, DorileoCaseReport& report, std::string* error) {
+                     uint64_t seed, DorileoCaseReport& report, std::string* error,
+                     bool with_efficacy) {
   std::optional<Scenario> s = load_asset_scenario(scenario_file, error);
   if (!s) return kExitBadInput;
   if (!s->dorileo) {
@@ -492,6 +531,27 @@ int run_dorileo_case(const std::string& scenario_file, int steered_runs, int uns
         run_insertion(*s, d, p, d.target_depths[static_cast<size_t>(r)], true,
                       run_seed(seed, r, 1), &err));
   }
+  if (!with_efficacy || report.unsteered.empty() || !report.unsteered[0].ok) return kExitOk;
+
+  // Acus extension: the lateral manipulation test (the first reference again, same seed, with
+  // a known turn about the tip at its first pause); the tracker's final tips give the fraction
+  // of the turn the path followed
+  const DorileoInsertion& ref = report.unsteered[0];
+  const double turn = 2.0 * units::kDeg;
+  DorileoInsertion twin =
+      run_insertion(*s, d, p, ref.target_depth, false, run_seed(seed, 1000, 1), &err, turn);
+  const double lever = ref.final_depth - twin.test_turn_depth;
+  if (twin.ok && twin.test_turn_depth > 0.0 && lever > 1e-3) {
+    const double k = (twin.final_lateral - ref.final_lateral) / (turn * lever);
+    report.steering_efficacy = std::clamp(k, 0.1, 1.0);
+  }
+  DorileoParams pe = p;
+  pe.steering_efficacy = report.steering_efficacy;
+  for (int r = 0; r < ns; ++r) {
+    report.steered_efficacy.push_back(
+        run_insertion(*s, d, pe, d.target_depths[static_cast<size_t>(r)], true,
+                      run_seed(seed, r, 1), &err));
+  }
   return kExitOk;
 }
 
@@ -502,7 +562,7 @@ int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
   for (const PaperCase& pc : paper_cases()) {
     const std::string file = std::string("assets/scenarios/experiment-dorileo-") + pc.key + ".toml";
     DorileoCaseReport rep;
-    const int rc = run_dorileo_case(file, o.runs, o.runs, o.seed, rep, error);
+    const int rc = run_dorileo_case(file, o.runs, o.runs, o.seed, rep, error, true);
     if (rc != kExitOk) return rc;
     const std::optional<Scenario> s = load_asset_scenario(file, error);
     if (!s) return kExitBadInput;
@@ -521,6 +581,19 @@ int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
     row.runs = static_cast<int>(steered.size());
     row.note = three_d ? "eq. (9) error at the target depth" : "image-plane error at the target depth";
     result.rows.push_back(row);
+
+    const std::vector<double> ext = errors_of(rep.steered_efficacy, three_d);
+    if (!ext.empty()) {
+      const auto [em, es] = mean_std(ext);
+      ExperimentRow er = row;
+      er.case_name = std::string(pc.label) + ", steered + measured steering efficacy (Acus)";
+      er.ours_mean = em;
+      er.ours_std = es;
+      er.runs = static_cast<int>(ext.size());
+      er.note = "extension, not the paper's method: turns scaled by 1/k, k = " +
+                fixed(rep.steering_efficacy, 2) + " from a lateral manipulation test";
+      result.rows.push_back(er);
+    }
 
     ExperimentRow ref;
     ref.case_name = std::string(pc.label) + ", unsteered";
@@ -547,6 +620,7 @@ int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
     result.metrics.push_back({k + "_method_kt_n_per_m", rep.method.tissue_stiffness});
     result.metrics.push_back({k + "_method_needle_e_gpa", rep.method.needle_young_modulus / 1e9});
     result.metrics.push_back({k + "_h0", rep.method.h0});
+    result.metrics.push_back({k + "_steering_efficacy", rep.steering_efficacy});
     if (three_d) result.metrics.push_back({k + "_h0_second_plane", rep.method.h0_second});
     std::vector<double> pred, angles;
     for (const DorileoInsertion& r : rep.steered) {
@@ -557,6 +631,12 @@ int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
     result.metrics.push_back(
         {k + "_max_steering_angle_deg",
          angles.empty() ? 0.0 : *std::max_element(angles.begin(), angles.end())});
+    for (const DorileoInsertion& r : rep.steered_efficacy) {
+      if (!r.ok) {
+        result.warnings.push_back(std::string(pc.key) + " (efficacy), target " +
+                                  fixed(units::to_mm(r.target_depth), 0) + " mm: " + r.problem);
+      }
+    }
     for (const DorileoInsertion& r : rep.steered) {
       if (!r.ok) {
         result.warnings.push_back(std::string(pc.key) + ", target " +
@@ -585,6 +665,12 @@ int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
       "H0 comes from the unsteered reference insertions of the same case (mean of the H_i that "
       "eq. (8) gives at their pauses), as the paper's H0 comes from preliminary experiments; "
       "with --runs N only N references run.",
+      "Extension rows (not the paper's method, marked 'Acus'): the first reference insertion "
+      "is repeated with the same seed and a 2 deg turn about the tip at its first pause (a "
+      "lateral manipulation test like the paper's Fig. 5); the tracker's final tips give the "
+      "fraction k of the turn the path followed, and the steered insertions are run again "
+      "with the method turning the base by φ/k and taking its axis as turned by k times the "
+      "base's turn.",
       "Steering: between steps the robot turns the base about the measured tip N_i (the "
       "paper's pivot for φ; pivot = \"entry\" turns it about the entry point instead, by the "
       "angle that moves the base as far). In the FE world the tip follows a base turn only "

@@ -28,6 +28,10 @@ struct DorileoInsertion {
                                               // the target depth [m]
   double error_3d = 0.0;                      // eq. (9), seed 001: both planes [m]
   std::vector<double> h[2];                   // H_0, H_1, ... per plane
+  double final_lateral = 0.0;                 // EM-measured final tip, plane 0 lateral from the
+                                              // entry [m]
+  double final_depth = 0.0;                   // and its depth [m]
+  double test_turn_depth = 0.0;               // depth of the lateral manipulation test's turn [m]
   std::vector<double> steering_angles;        // applied φ per pause [rad]
   std::vector<double> step_prediction_errors; // |N̂_{i+1} − N_{i+1}| (eq. (3)) in plane 0 [m]
   std::vector<std::string> warnings;          // the assistant's warnings (each once)
@@ -42,13 +46,21 @@ struct DorileoCaseReport {
                                               // [N/m] (the mapping of the paper's Kt)
   guidance::DorileoParams method;             // the method's parameters (after mismatch, H0)
   std::vector<DorileoInsertion> unsteered, steered;
+  // Acus extension (not in seed 001): the steering efficacy from a lateral manipulation test
+  // (the first reference repeated with a turn at its first pause, measured by the tracker) and
+  // the steered insertions again with the method scaling its turns by it
+  double steering_efficacy = 1.0;
+  std::vector<DorileoInsertion> steered_efficacy;
 };
 
 /// Runs one case from `scenario_file` (needs a [dorileo] table): the compression test, up to
 /// `unsteered_runs` references and up to `steered_runs` steered insertions (the first depths
-/// of the table). Returns 0, or 1 / 2 with `error` set.
+/// of the table); with `with_efficacy` also the lateral manipulation test and the steered
+/// insertions again with the measured steering efficacy (an Acus extension). Returns 0, or
+/// 1 / 2 with `error` set.
 int run_dorileo_case(const std::string& scenario_file, int steered_runs, int unsteered_runs,
-                     uint64_t seed, DorileoCaseReport& report, std::string* error);
+                     uint64_t seed, DorileoCaseReport& report, std::string* error,
+                     bool with_efficacy = false);
 
 /// The tissue stiffness of a surface compression test in the truth world (seed 001 §3.1: an
 /// axial compression at the surface with the base force sensor, once, before the insertions):

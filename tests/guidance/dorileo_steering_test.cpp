@@ -202,6 +202,32 @@ TEST(DorileoSteering, MeasuresANodeAtRestAdaptsHAndSteersOntoTheTarget) {
   EXPECT_NEAR(kn, f.a.needle_stiffness_now(), 1e-12);
 }
 
+TEST(DorileoSteering, SteeringEfficacyScalesTheTurnAndTheModelsAxis) {
+  // the same pause with the paper's rigid pivot (k = 1) and with k = 0.5 (extension)
+  auto pause = [](double k, Eigen::Vector3d* shift) {
+    DorileoParams p = params();
+    p.h0 = 0.02;
+    p.max_steering_angle = 20.0 * kPi / 180.0;  // no clipping here
+    p.steering_efficacy = k;
+    Feed f(p);
+    f.run(Eigen::Vector3d(0, 0, 0.003), 0.1);
+    f.set_base(Eigen::Vector3d(0, 0, 0.173));
+    const Eigen::Vector3d tip(0.0012, 0.0, -0.027);
+    Assistance a = f.run(tip, 0.7);
+    *shift = a.suggestion.base_translation;
+    // the robot turns as suggested: the model's axis turns by k times that, onto the target
+    f.set_base(f.m.base_pose.translation() + a.suggestion.base_translation);
+    return f.run(tip, 0.05);
+  };
+  Eigen::Vector3d s1, s2;
+  const Assistance a1 = pause(1.0, &s1);
+  const Assistance a2 = pause(0.5, &s2);
+  ASSERT_GT(s1.norm(), 1e-4);
+  EXPECT_NEAR((s2 - 2.0 * s1).norm(), 0.0, 1e-12);
+  EXPECT_LT(a1.predicted_miss, 1e-6);
+  EXPECT_LT(a2.predicted_miss, 1e-6);
+}
+
 TEST(DorileoSteering, UnreachableTargetIsWarnedAndTheLimitSuggested) {
   DorileoParams p = params();
   p.max_steering_angle = 2.0 * kPi / 180.0;
