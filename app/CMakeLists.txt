@@ -28,6 +28,7 @@ add_library(acus_app_core
   recording.cpp
   teleop_rig.cpp
   replay_commands.cpp
+  experiments/dorileo_steering.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

@@ -3,5 +3,6 @@ add_library(acus_guidance
   straight_line.cpp
   inverse_fe_tracking.cpp
   force_events.cpp
+  dorileo_steering.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)

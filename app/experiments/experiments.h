@@ -8,6 +8,10 @@
 
 namespace acus::app::experiments {
 
+/// Seed 001's protocol (issue 7.1): app/experiments/dorileo_steering.cpp.
+int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
+                         std::string* error);
+
 /// issue 7.3, seed 000: inverse-FE trajectory tracking (inverse_fe_tracking.cpp)
 int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result,
                             std::string* error);
