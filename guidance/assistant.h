@@ -49,7 +49,8 @@ struct Suggestion {
   double insertion = 0.0;                            // advance along the needle axis [m]
   double rotation = 0.0;                             // axial rotation of the needle [rad]
   double lateral_angle = 0.0;                        // steering angle of the base about the
-                                                     // entry point [rad] (seed 001)
+                                                     // method's pivot (seed 001: the tip by
+                                                     // default, or the entry point) [rad]
   Eigen::Vector3d lateral_axis = Eigen::Vector3d::Zero();  // axis of that rotation (unit)
   std::string text;                                  // the operator's instruction, e.g.
                                                      // "rotate 180° then insert 12 mm"
