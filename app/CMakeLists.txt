@@ -22,6 +22,7 @@ add_library(acus_app_core
   plot.cpp
   experiments/registry.cpp
   experiments/truth_world.cpp
+  experiments/moreira_curvature.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

@@ -905,10 +905,62 @@ void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
   t.get_integer("seed", em.seed, Range::at_least(0));
 }
 
+// [moreira]: seed 004's experiment settings (assets/scenarios/README.md).
+void read_moreira(const Reader& t, MoreiraSettings& m) {
+  m.present = true;
+  t.allow_only({"model_layer_top_mm", "model_young_modulus_kpa", "obstacle_mm", "obstacle_radius_mm",
+                "clearance_mm", "target_amplitude_mm", "target_frequency_hz", "period_s",
+                "tracking_rate_hz", "window", "kalman_q", "kalman_r", "fit_gate",
+                "max_roll_speed_deg_s"});
+  auto numbers = [&](std::string_view key, std::vector<double>& out, double unit, const Range& r) {
+    const auto it = t.item(key, Need::Required);
+    const auto items = it ? t.checker().array(*it, "an array of 1 to 16 numbers", 1, 16) : std::nullopt;
+    if (!items) return;
+    for (const Item& e : *items) {
+      const std::optional<double> v = t.checker().number(e, r);
+      if (!v) return;
+      out.push_back(*v * unit);
+    }
+  };
+  numbers("model_layer_top_mm", m.model_layer_top, units::kMm, Range::at_least(0));
+  numbers("model_young_modulus_kpa", m.model_young_modulus, units::kKPa, Range::above(0));
+  if (t.checker().failed()) return;
+  if (m.model_layer_top.size() != m.model_young_modulus.size()) {
+    t.fail("model_young_modulus_kpa", "must have one value per model_layer_top_mm (" +
+                                          std::to_string(m.model_layer_top.size()) + "), got " +
+                                          std::to_string(m.model_young_modulus.size()));
+    return;
+  }
+  for (std::size_t i = 0; i < m.model_layer_top.size(); ++i) {
+    if ((i == 0 && m.model_layer_top[0] != 0.0) ||
+        (i > 0 && !(m.model_layer_top[i] > m.model_layer_top[i - 1]))) {
+      t.fail("model_layer_top_mm", "must start at 0 and increase, got " +
+                                       fmt(m.model_layer_top[i] / units::kMm) + " at [" +
+                                       std::to_string(i) + "]");
+      return;
+    }
+  }
+  Eigen::Vector3d c;
+  if (t.get_vector<3>("obstacle_mm", c, units::kMm, Range::any())) m.obstacle = c;
+  t.get_number("obstacle_radius_mm", m.obstacle_radius, units::kMm, Range::above(0),
+               m.obstacle ? Need::Required : Need::Optional);
+  if (!m.obstacle && t.has("obstacle_radius_mm")) t.fail("obstacle_radius_mm", "needs obstacle_mm");
+  t.get_number("clearance_mm", m.clearance, units::kMm, Range::at_least(0).at_most(50));
+  t.get_number("target_amplitude_mm", m.target_amplitude, units::kMm, Range::at_least(0).at_most(50));
+  t.get_number("target_frequency_hz", m.target_frequency, 1.0, Range::at_least(0).at_most(100));
+  t.get_number("period_s", m.period, 1.0, Range::above(0).at_most(60));
+  t.get_number("tracking_rate_hz", m.tracking_rate, 1.0, Range::above(0).at_most(1000));
+  t.get_integer("window", m.window, Range::at_least(4).at_most(10000));
+  t.get_number("kalman_q", m.kalman_q, 1.0, Range::above(0));
+  t.get_number("kalman_r", m.kalman_r, 1.0, Range::above(0));
+  t.get_number("fit_gate", m.fit_gate, 1.0, Range::above(0));
+  t.get_number("max_roll_speed_deg_s", m.max_roll_speed, units::kDeg, Range::above(0).at_most(36000));
+}
+
 void read_scenario(const Reader& root, Scenario& s) {
   root.allow_only(
       {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
-       "devices", "bench"});
+       "devices", "bench", "moreira"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
   if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
@@ -935,6 +987,7 @@ void read_scenario(const Reader& root, Scenario& s) {
     probe_names.push_back(p.name);
     s.probe_lines.push_back(t.line("name"));
   }
+  if (const auto t = root.table("moreira")) read_moreira(*t, s.moreira);
   if (const auto devices = root.table("devices")) {
     devices->allow_only({"em_tracker"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);

@@ -25,12 +25,13 @@ acus_test(devices_tests
           devices/udp_transport_test.cpp devices/force_sensor_test.cpp
           devices/needle_force_source_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
-acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp LIBS acus_guidance)
+acus_test(guidance_tests SOURCES guidance/straight_line_test.cpp
+          guidance/moreira_curvature_test.cpp LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp
-          app/experiment_test.cpp
+          app/experiment_test.cpp app/moreira_experiment_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 

@@ -11,4 +11,7 @@ namespace acus::app::experiments {
 // int run_dorileo_steering(const ExperimentOptions& o, ExperimentResult& result,
 //                          std::string* error);   (issue 7.1, seed 001)
 
+int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result,
+                          std::string* error);  // issue 7.2, seed 004
+
 }  // namespace acus::app::experiments
