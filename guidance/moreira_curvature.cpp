@@ -488,8 +488,8 @@ TipPose MoreiraAssistant::tip_pose(const Sample& s, const Pose& base) const {
 }
 
 void MoreiraAssistant::decide(const Measurements& m) {
-  const Sample now = samples_.empty() ? Sample{m.tip->time, m.tip->position, m.tip->direction}
-                                       : samples_.back();
+  // the current tip pose is the newest measurement; the block's resampled poses feed the fit
+  const Sample now{m.tip->time, m.tip->position, m.tip->direction};
   const double depth = (now.p - entry_).dot(axis_);
   CurvatureRecord rec;
   rec.time = m.time;

@@ -122,16 +122,16 @@ TEST(MoreiraExperiment, ScenarioWithoutTheTableIsRefused) {
   EXPECT_NE(error.find("missing table [moreira]"), std::string::npos) << error;
 }
 
-// Case 1 shortened to a target 40 mm deep behind an obstacle at 20 mm: the tip reaches the
+// Case 1 shortened to a target 40 mm deep behind an obstacle at 25 mm: the tip reaches the
 // target depth, misses it by little, passes the obstacle, and the same seed gives the same run.
 TEST(MoreiraExperiment, ShortenedCase1SteersAroundTheObstacleDeterministically) {
   std::string error;
   auto s = experiments::load_asset_scenario("assets/scenarios/experiment-moreira-case1.toml", &error);
   ASSERT_TRUE(s) << error;
   s->targets.front().position = Eigen::Vector3d(0.002, 0.0, -0.04);
-  s->moreira.obstacle = Eigen::Vector3d(0.0, 0.0, -0.02);
-  s->moreira.obstacle_radius = 0.001;
-  s->moreira.clearance = 0.001;
+  s->moreira.obstacle = Eigen::Vector3d(0.0018, 0.0, -0.025);  // blocks the straight line
+  s->moreira.obstacle_radius = 0.0005;
+  s->moreira.clearance = 0.0005;
   experiments::MoreiraRun a, b;
   ASSERT_TRUE(experiments::run_moreira_insertion(*s, 42, a, &error)) << error;
   EXPECT_TRUE(a.reached);
