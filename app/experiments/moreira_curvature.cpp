@@ -134,6 +134,7 @@ bool run_moreira_insertion(const Scenario& s, uint64_t seed, MoreiraRun& out, st
       advance += v * h;
     }
     if (!world->step(base_at(advance, roll))) {
+      out.diverged = true;
       if (error) *error = s.path + ": the truth simulation stopped: " + world->problem();
       return false;
     }
@@ -193,8 +194,14 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       MoreiraRun run;
       std::string run_error;
       if (!run_moreira_insertion(*s, run_seed(o.seed, r, 10 + case_index), run, &run_error)) {
-        if (error) *error = run_error;
-        return 1;
+        if (!run.diverged) {
+          if (error) *error = run_error;
+          return 1;
+        }
+        // a numerical failure of the truth world is reported, not hidden or retried
+        result.warnings.push_back("case " + std::to_string(case_index) + " run " +
+                                  std::to_string(r + 1) + " excluded: " + run_error);
+        continue;
       }
       errors.push_back(units::to_mm(run.error));
       lateral.push_back(units::to_mm(run.lateral_error));
@@ -208,7 +215,7 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
         }
       }
       if (run.stale_steps > 0) {
-        result.warnings.push_back("case " + std::to_string(case_index) + " run " + std::to_string(r) +
+        result.warnings.push_back("case " + std::to_string(case_index) + " run " + std::to_string(r + 1) +
                                   ": assistance stale for " + std::to_string(run.stale_steps) +
                                   " steps (tracker dropout), robot held");
       }
@@ -217,11 +224,11 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
     const auto [mean, sd] = mean_std(errors);
     ExperimentRow row;
     row.case_name = c.name;
-    row.ours_mean = mean;
+    row.ours_mean = errors.empty() ? std::numeric_limits<double>::quiet_NaN() : mean;
     row.ours_std = sd;
     row.paper_mean = c.paper_mean;
     row.paper_std = c.paper_std;
-    row.runs = o.runs;
+    row.runs = static_cast<int>(errors.size());
     const auto [lat_mean, lat_sd] = mean_std(lateral);
     row.note = "lateral " + fmt("%.2f", lat_mean) + " ± " + fmt("%.2f", lat_sd) + " mm; fits fused " +
                std::to_string(fits) + "/" + std::to_string(decisions);
@@ -348,7 +355,7 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       "model mismatch: the method's layer map ([moreira] model_layer_top_mm / "
       "model_young_modulus_kpa) differs from the FE truth's layers in modulus and interface "
       "depth; eq. 4 itself is only approximately what the FE bevel model produces",
-      "case 2/3 'chicken breast' is modelled as a stiffer, inhomogeneous layered block (three "
+      "case 2/3 'chicken breast' is modelled as a stiffer, inhomogeneous layered block (two "
       "slabs of different modulus, seen by the method as one layer) under and over 15 % "
       "gelatin; the FE phantom is layered, so 'embedded' is through depth only",
       "the obstacle is a sphere known to the planner; it is not in the FE mesh, so avoiding it is "

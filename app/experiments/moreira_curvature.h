@@ -18,6 +18,7 @@ struct MoreiraRun {
   double lateral_error = 0.0;  // its part across the insertion axis [m]
   double stop_time = 0.0;      // [s]
   bool reached = false;        // stopped because the tracked tip reached the target depth
+  bool diverged = false;       // the truth simulation paused (numerical failure): no result
   double obstacle_clearance = 0.0;  // min distance of the truth tip to the obstacle surface [m]
                                     // (+inf without an obstacle; < 0: it went through it)
   int decisions = 0;           // rotation decisions
