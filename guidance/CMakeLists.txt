@@ -4,5 +4,6 @@ add_library(acus_guidance
   inverse_fe_tracking.cpp
   force_events.cpp
   dorileo_steering.cpp
+  moreira_curvature.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)

@@ -29,6 +29,7 @@ acus_test(devices_tests
 acus_test(guidance_tests
   SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
           guidance/force_events_test.cpp guidance/dorileo_steering_test.cpp
+          guidance/moreira_curvature_test.cpp
   LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
@@ -37,6 +38,7 @@ acus_test(app_tests
           app/experiment_test.cpp app/force_events_experiment_test.cpp
           app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
           app/dorileo_experiment_test.cpp
+          app/moreira_experiment_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 

@@ -20,4 +20,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
 /// force_events.cpp).
 int run_force_events(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
 
+int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result,
+                          std::string* error);  // issue 7.2, seed 004
+
 }  // namespace acus::app::experiments

@@ -9,6 +9,10 @@ const std::vector<ExperimentInfo>& experiment_registry() {
       {"dorileo-steering", "001",
        "adaptive deflection model, entry-point suggestion and lateral steering (Table 1, 2)",
        18, experiments::run_dorileo_steering},
+      {"moreira-curvature", "004",
+       "bevel-tip arc model, offline r(E) + online fit fused by a Kalman filter, golden-section "
+       "rotation steering (3 cases)",
+       5, experiments::run_moreira_curvature},
       {"inverse-fe-tracking", "000",
        "curved-trajectory tracking with the FE model's Jacobian in constraint space", 3,
        experiments::run_inverse_fe_tracking},
