@@ -1,4 +1,5 @@
 #include "app/commands.h"
+#include "app/experiment.h"
 
 #include <algorithm>
 #include <chrono>
@@ -53,15 +54,6 @@ double duration_of(const Scenario& s) {
   if (s.teleop.enabled) return teleop_duration(s);
   const auto& p = s.procedure;
   return (p.standoff + p.insertion_depth) / p.insertion_speed;
-}
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const size_t i = static_cast<size_t>(pos);
-  const double f = pos - static_cast<double>(i);
-  return i + 1 < v.size() ? v[i] * (1.0 - f) + v[i + 1] * f : v[i];
 }
 
 struct Stats {

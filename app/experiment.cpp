@@ -1,5 +1,6 @@
 #include "app/experiment.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -42,6 +43,15 @@ std::pair<double, double> mean_std(const std::vector<double>& v) {
   double ss = 0.0;
   for (double x : v) ss += (x - mean) * (x - mean);
   return {mean, std::sqrt(ss / static_cast<double>(v.size() - 1))};
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const size_t i = static_cast<size_t>(pos);
+  const double f = pos - static_cast<double>(i);
+  return i + 1 < v.size() ? v[i] * (1.0 - f) + v[i + 1] * f : v[i];
 }
 
 std::string verdict(const ExperimentRow& row) {

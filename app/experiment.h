@@ -79,6 +79,9 @@ std::string format_json(const ExperimentResult& r);
 /// Sample mean and standard deviation (n − 1; 0 for fewer than two values).
 std::pair<double, double> mean_std(const std::vector<double>& v);
 
+/// The q-quantile (0 ≤ q ≤ 1) of v, interpolated between neighbouring ranks; 0 when v is empty.
+double percentile(std::vector<double> v, double q);
+
 /// `acus experiment`: runs one experiment or lists them.
 int cmd_experiment(const ExperimentOptions& o);
 

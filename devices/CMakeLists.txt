@@ -9,6 +9,7 @@ add_library(acus_devices
   teleop_safety.cpp
   haptic_master.cpp
   joint_servo.cpp
+  servo_group.cpp
   needle_driver.cpp
   raven_arm.cpp
   datagram_transport.cpp

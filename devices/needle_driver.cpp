@@ -1,4 +1,5 @@
 #include "devices/needle_driver.h"
+#include "devices/servo_group.h"
 
 #include <cmath>
 #include <numbers>
@@ -25,34 +26,13 @@ bool NeedleDriver::command(const Pose& tool_target) {
   return status_.clamped;
 }
 
-void NeedleDriver::hold() {
-  for (auto& j : joints_) j.hold();
-}
+void NeedleDriver::hold() { hold_all(joints_); }
 
-void NeedleDriver::emergency_stop() {
-  for (auto& j : joints_) j.brake();
-  status_.estopped = true;
-}
+void NeedleDriver::emergency_stop() { emergency_stop_all(joints_, status_); }
 
-void NeedleDriver::reset() {
-  for (auto& j : joints_) j.reset();
-  status_ = {};
-}
+void NeedleDriver::reset() { reset_all(joints_, status_); }
 
-void NeedleDriver::step(double dt) {
-  status_.speed_limited = false;
-  for (size_t i = 0; i < joints_.size(); ++i) {
-    auto& j = joints_[i];
-    j.step(dt);
-    status_.speed_limited = status_.speed_limited || j.flags().speed_limited;
-    if (j.flags().following_fault && !status_.faulted) {
-      status_.faulted = true;
-      status_.fault_joint = static_cast<int>(i);
-      status_.fault = "following error beyond tolerance on joint '" + j.params().name + "'";
-      for (auto& other : joints_) other.brake();  // no motion on any joint after a fault
-    }
-  }
-}
+void NeedleDriver::step(double dt) { step_all(joints_, status_, dt); }
 
 Pose NeedleDriver::tool_pose() const {
   Pose p = Pose::Identity();

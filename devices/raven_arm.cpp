@@ -1,4 +1,5 @@
 #include "devices/raven_arm.h"
+#include "devices/servo_group.h"
 
 #include <algorithm>
 #include <cmath>
@@ -66,34 +67,13 @@ bool RavenArm::command(const Pose& tool_target) {
   return clamped;
 }
 
-void RavenArm::hold() {
-  for (auto& j : joints_) j.hold();
-}
+void RavenArm::hold() { hold_all(joints_); }
 
-void RavenArm::emergency_stop() {
-  for (auto& j : joints_) j.brake();
-  status_.estopped = true;
-}
+void RavenArm::emergency_stop() { emergency_stop_all(joints_, status_); }
 
-void RavenArm::reset() {
-  for (auto& j : joints_) j.reset();
-  status_ = {};
-}
+void RavenArm::reset() { reset_all(joints_, status_); }
 
-void RavenArm::step(double dt) {
-  status_.speed_limited = false;
-  for (size_t i = 0; i < joints_.size(); ++i) {
-    JointServo& j = joints_[i];
-    j.step(dt);
-    status_.speed_limited = status_.speed_limited || j.flags().speed_limited;
-    if (j.flags().following_fault && !status_.faulted) {
-      status_.faulted = true;
-      status_.fault_joint = static_cast<int>(i);
-      status_.fault = "following error beyond tolerance on joint '" + j.params().name + "'";
-      for (auto& other : joints_) other.brake();  // no motion on any joint after a fault
-    }
-  }
-}
+void RavenArm::step(double dt) { step_all(joints_, status_, dt); }
 
 Pose RavenArm::tool_pose() const {
   return raven_forward(Eigen::Vector4d(joints_[0].position(), joints_[1].position(),

@@ -72,7 +72,7 @@ struct RunResult {
   double shortfall = 0.0;                    // plan left ahead of the tip at the end [m]
   std::vector<double> depth, error;          // per step (inside) [m]
   std::vector<Eigen::Vector3d> tip_path;     // truth tip, every step
-  std::vector<double> controller_ms, sweeps, rows;
+  std::vector<double> controller_ms, free_rows, rows;
   std::vector<std::string> warnings;
   bool ok = true;
   std::string problem;
@@ -146,7 +146,7 @@ RunResult run_once(const Scenario& truth, const Scenario& model_scenario,
       command = tracker->command();
       if (tracker->last_step().moved) {
         out.controller_ms.push_back(tracker->last_step().controller_seconds * 1e3);
-        out.sweeps.push_back(tracker->last_step().free_rows);
+        out.free_rows.push_back(tracker->last_step().free_rows);
         out.rows.push_back(tracker->last_step().rows);
       }
     }
@@ -167,13 +167,6 @@ RunResult run_once(const Scenario& truth, const Scenario& model_scenario,
   return out;
 }
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  return v[i];
-}
-
 }  // namespace
 
 int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result,
@@ -189,7 +182,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
   const Case cases[] = {{"tracking, model E −30%", 0.7, true},
                         {"tracking, model E +30%", 1.3, true},
                         {"open loop (plan replayed), model E −30%", 0.7, false}};
-  std::vector<double> all_controller_ms, all_sweeps, all_rows;
+  std::vector<double> all_controller_ms, all_free_rows, all_rows;
   int case_index = 0;
   for (const Case& c : cases) {
     Scenario model = *truth;
@@ -209,7 +202,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
       shortfalls.push_back(rr.shortfall * 1e3);
       all_controller_ms.insert(all_controller_ms.end(), rr.controller_ms.begin(),
                                rr.controller_ms.end());
-      all_sweeps.insert(all_sweeps.end(), rr.sweeps.begin(), rr.sweeps.end());
+      all_free_rows.insert(all_free_rows.end(), rr.free_rows.begin(), rr.free_rows.end());
       all_rows.insert(all_rows.end(), rr.rows.begin(), rr.rows.end());
       for (const std::string& w : rr.warnings) {
         result.warnings.push_back(std::string(c.name) + ", run " + std::to_string(r + 1) + ": " + w);
@@ -253,7 +246,6 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
       path.title = std::string("inverse-FE tracking: ") + c.name;
       path.x_label = "x [mm]";
       path.y_label = "z [mm]";
-      path.equal_axes = false;
       PlotSeries planned;
       planned.label = "planned (model)";
       planned.rgb = {0, 0, 0};
@@ -299,7 +291,7 @@ int run_inverse_fe_tracking(const ExperimentOptions& o, ExperimentResult& result
   }
   result.metrics.push_back({"controller_ms_median", percentile(all_controller_ms, 0.5)});
   result.metrics.push_back({"controller_ms_p99", percentile(all_controller_ms, 0.99)});
-  result.metrics.push_back({"model_free_rows_median", percentile(all_sweeps, 0.5)});
+  result.metrics.push_back({"model_free_rows_median", percentile(all_free_rows, 0.5)});
   result.metrics.push_back({"model_rows_median", percentile(all_rows, 0.5)});
   result.metrics.push_back({"controller_steps", static_cast<double>(all_controller_ms.size())});
   result.notes.push_back(

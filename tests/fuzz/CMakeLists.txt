@@ -12,6 +12,7 @@ set(ACUS_FUZZ_SOURCES
   ${PROJECT_SOURCE_DIR}/devices/teleop_safety.cpp
   ${PROJECT_SOURCE_DIR}/devices/teleop_slave.cpp
   ${PROJECT_SOURCE_DIR}/devices/needle_driver.cpp
+  ${PROJECT_SOURCE_DIR}/devices/servo_group.cpp
   ${PROJECT_SOURCE_DIR}/devices/joint_servo.cpp
   ${PROJECT_SOURCE_DIR}/devices/datagram_transport.cpp)
 set(ACUS_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
