@@ -10,6 +10,7 @@ target_compile_options(acus_imgui_gl3 PRIVATE -Wno-unused-parameter)
 add_library(acus_app_core
   scenario.cpp
   session.cpp
+  assistants.cpp
   gl_context.cpp
   ui.cpp
   overlays.cpp

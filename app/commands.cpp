@@ -220,6 +220,13 @@ int cmd_run(const RunOptions& o) {
                 units::to_mm(st.assistance.tip_target_distance),
                 units::to_mm(st.assistance.predicted_miss));
   }
+  if (st.mode == DriveMode::Autonomous || st.mode == DriveMode::Assisted) {
+    std::printf("assistant       %s, %s: %d suggestions executed; now: %s\n",
+                st.assistant_method.c_str(),
+                st.mode == DriveMode::Autonomous ? "autonomous" : "assisted",
+                st.execution.executed,
+                st.execution.what.empty() ? "idle" : st.execution.what.c_str());
+  }
   std::cout.flush();
   print_score(st.score, std::cout);
   std::cout.flush();
@@ -240,6 +247,19 @@ int cmd_run(const RunOptions& o) {
     j["insertion_depth_mm"] = units::to_mm(st.insertion_depth);
     j["target_depth_mm"] = units::to_mm(st.target_depth);
     j["needle_tip_mm"] = vec_mm(session->snapshot().needle_tip);
+    j["assistant"] = {{"method", st.assistant_method},
+                      {"suggestions_executed", st.execution.executed},
+                      {"log", [&] {
+                         nlohmann::json lines = nlohmann::json::array();
+                         for (const std::string& l : st.log) {
+                           if (l.find(": executing: ") != std::string::npos ||
+                               l.rfind("assistant: ", 0) == 0 ||
+                               l.rfind("suggested entry", 0) == 0) {
+                             lines.push_back(l);
+                           }
+                         }
+                         return lines;
+                       }()}};
     if (st.assistance.valid) {
       j["tracked_tip_target_distance_mm"] = units::to_mm(st.assistance.tip_target_distance);
       j["predicted_miss_mm"] = units::to_mm(st.assistance.predicted_miss);

@@ -90,6 +90,7 @@ ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::
   draw_panels(f, v.options, v.layout);
   markers = session_markers(*f.scenario, *f.status, *f.snapshot);
   paths = session_paths(*f.scenario, *f.status);
+  for (auto& arrow : suggestion_arrows(*f.scenario, *f.status, *f.snapshot)) paths.push_back(std::move(arrow));
   draw_marker_labels(markers, v.camera);
   draw_colorbar(layout, v.options);
   draw_path_legend(layout);
@@ -300,9 +301,20 @@ int run_gui(Session& session, std::string* error) {
     if (req.step && !pub.running) runner.post(RunnerCommand::Step);
     if (req.reset) runner.post(RunnerCommand::Reset);
     if (req.mode) {
-      runner.post(*req.mode == DriveMode::Manual   ? RunnerCommand::Manual
-                  : *req.mode == DriveMode::Teleop ? RunnerCommand::Teleop
-                                                   : RunnerCommand::Scripted);
+      switch (*req.mode) {
+        case DriveMode::Manual: runner.post(RunnerCommand::Manual); break;
+        case DriveMode::Teleop: runner.post(RunnerCommand::Teleop); break;
+        case DriveMode::Assisted: runner.post(RunnerCommand::Assisted); break;
+        case DriveMode::Autonomous: runner.post(RunnerCommand::Autonomous); break;
+        case DriveMode::Scripted: runner.post(RunnerCommand::Scripted); break;
+      }
+    }
+    if (req.assistant) runner.post_assistant(*req.assistant);
+    // assisted mode: the Controls button or Enter executes the current suggestion once
+    if (req.apply_suggestion ||
+        (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_ENTER, false) &&
+         pub.status.mode == DriveMode::Assisted)) {
+      runner.post(RunnerCommand::ApplySuggestion);
     }
     // the virtual master's pedal: the Controls checkbox or P
     std::optional<bool> pedal = req.pedal;

@@ -15,16 +15,28 @@ namespace acus::app {
 inline const Eigen::Vector3f kPlannedColor{0.30f, 0.85f, 0.95f};    // dashed
 inline const Eigen::Vector3f kPredictedColor{0.78f, 0.50f, 1.00f};  // finely dashed
 inline const Eigen::Vector3f kTrailColor{1.00f, 0.55f, 0.15f};      // solid
+inline const Eigen::Vector3f kSuggestionColor{0.35f, 1.00f, 0.45f};  // arrows
 
 /// The fiducials as markers: E, every target (named as in the scenario), the tip history N1..Nk
 /// (status.tip_history), the current tip N and the needle base B.
 std::vector<render::Marker> session_markers(const Scenario& scenario, const SessionStatus& status,
                                             const sim::Snapshot& snapshot);
 
-/// The overlays as paths: the planned path from the entry point to the first target (dashed;
-/// along the procedure's direction to its depth without a target), the assistant's predicted
+/// The overlays as paths: the planned path (the assistant's plan when it has one, else from the
+/// entry point to the first target, or along the procedure's direction to its depth; dashed),
+/// the assistant's predicted
 /// tip path (when it has one) and the tip trail.
 std::vector<render::PathOverlay> session_paths(const Scenario& scenario,
                                                const SessionStatus& status);
+
+/// The assistant's suggestion as arrows on the needle 12 mm above the entry surface, where the
+/// operator looks (issue 5's steering-suggestion arrow; the base of a long needle is out of the
+/// view): a straight arrow for the lateral base motion (its length grows with the motion, at
+/// least 5 mm so that it shows; the Procedure panel gives the numbers), one beside the needle
+/// for the insertion, and an arc round the needle for an axial rotation. Empty when there is
+/// no suggestion or the assistance is stale.
+std::vector<render::PathOverlay> suggestion_arrows(const Scenario& scenario,
+                                                   const SessionStatus& status,
+                                                   const sim::Snapshot& snapshot);
 
 }  // namespace acus::app

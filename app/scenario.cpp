@@ -1091,10 +1091,32 @@ void read_moreira(const Reader& t, MoreiraSettings& m) {
   t.get_number("max_roll_speed_deg_s", m.max_roll_speed, units::kDeg, Range::above(0).at_most(36000));
 }
 
+// [assistant]: the session's steering-assistance method and drive mode (assets/scenarios/README.md).
+void read_assistant(const Reader& t, AssistantSettings& a) {
+  t.allow_only({"method", "drive", "model_stiffness_factor", "tissue_stiffness_n_per_m",
+                "max_insertion_speed_mm_s", "max_lateral_speed_mm_s", "max_rotation_speed_deg_s",
+                "max_turn_speed_deg_s", "settle_s"});
+  static const std::initializer_list<std::string_view> kMethods = {
+      "straight-line", "dorileo-steering", "moreira-curvature", "inverse-fe-tracking",
+      "force-events"};
+  std::size_t choice = 0;
+  if (t.get_choice("method", choice, kMethods)) a.method = std::string(*(kMethods.begin() + choice));
+  static const std::initializer_list<std::string_view> kDrives = {"scripted", "manual", "assisted",
+                                                                   "autonomous"};
+  if (t.get_choice("drive", choice, kDrives)) a.drive = std::string(*(kDrives.begin() + choice));
+  t.get_number("model_stiffness_factor", a.model_stiffness_factor, 1.0, Range::above(0).at_most(100));
+  t.get_number("tissue_stiffness_n_per_m", a.tissue_stiffness, 1.0, Range::above(0).at_most(1e6));
+  t.get_number("max_insertion_speed_mm_s", a.max_insertion_speed, units::kMm, Range::above(0).at_most(100));
+  t.get_number("max_lateral_speed_mm_s", a.max_lateral_speed, units::kMm, Range::above(0).at_most(100));
+  t.get_number("max_rotation_speed_deg_s", a.max_rotation_speed, units::kDeg, Range::above(0).at_most(3600));
+  t.get_number("max_turn_speed_deg_s", a.max_turn_speed, units::kDeg, Range::above(0).at_most(360));
+  t.get_number("settle_s", a.settle, 1.0, Range::at_least(0).at_most(60));
+}
+
 void read_scenario(const Reader& root, Scenario& s) {
   root.allow_only(
       {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
-       "devices", "teleop", "bench", "dorileo", "moreira"});
+       "devices", "teleop", "bench", "dorileo", "moreira", "assistant"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
   if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
@@ -1123,6 +1145,7 @@ void read_scenario(const Reader& root, Scenario& s) {
   }
   if (const auto t = root.table("dorileo")) read_dorileo(*t, s, s.dorileo.emplace());
   if (const auto t = root.table("moreira")) read_moreira(*t, s.moreira);
+  if (const auto t = root.table("assistant")) read_assistant(*t, s.assistant);
   if (const auto devices = root.table("devices")) {
     devices->allow_only({"em_tracker", "force_sensor"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);

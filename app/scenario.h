@@ -83,6 +83,23 @@ struct MoreiraSettings {
   double max_roll_speed = 12.566370614359172;  // axial rotation speed limit [rad/s] (720°/s)
 };
 
+/// [assistant]: which steering-assistance method the session runs and how the base is driven
+/// at the start (issue 7; the GUI can change both).
+struct AssistantSettings {
+  std::string method = "straight-line";  // one of app/assistants.h's assistant_methods()
+  std::string drive = "";                // "" (scripted demo, or teleop with [teleop]), "scripted",
+                                         // "manual", "assisted", "autonomous"
+  double model_stiffness_factor = 1.0;   // model mismatch: the method's tissue E (or Kt) is this
+                                         // times the scenario's (model-based methods)
+  double tissue_stiffness = 490.0;       // Kt of the deflection model (dorileo-steering) [N/m]
+  double max_insertion_speed = 0.005;    // autonomous mode: limits of the executed motion [m/s]
+  double max_lateral_speed = 0.002;      // [m/s]
+  double max_rotation_speed = 3.14159265358979;  // [rad/s]
+  double max_turn_speed = 0.17453292519943295;   // a turn of the base about a pivot [rad/s]
+  double settle = -1.0;                  // autonomous: pause after each executed suggestion [s];
+                                         // < 0: the method's own default
+};
+
 /// A whole scenario.
 struct Scenario {
   std::string path;                 // the file it came from
@@ -94,6 +111,7 @@ struct Scenario {
   devices::EmTrackerParams em_tracker;
   devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
   TeleopParams teleop;              // [teleop]
+  AssistantSettings assistant;      // [assistant]
   std::string text;                 // the file's text (recordings carry it)
   std::optional<DorileoProtocol> dorileo;  // [dorileo], seed 001's protocol (optional)
   MoreiraSettings moreira;          // [moreira] (seed 004 experiment)

@@ -1,10 +1,11 @@
 #include "app/session.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 
-#include "guidance/straight_line.h"
+#include "app/assistants.h"
 #include "sim/core/units.h"
 
 namespace acus::app {
@@ -67,9 +68,24 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
     s->status_.mode = DriveMode::Teleop;
     if (!s->make_rig(error)) return nullptr;
   }
-  s->sim_ = std::make_unique<sim::Simulation>(std::move(*model), s->commanded_base(0.0));
+  const Pose start = s->commanded_base(0.0);
+  s->sim_ = std::make_unique<sim::Simulation>(std::move(*model), start);
   s->tracker_ = std::make_unique<devices::EmTracker>(scenario.em_tracker);
-  s->assistant_ = std::make_unique<guidance::StraightLineAssistant>();
+  s->force_sensor_ = std::make_unique<devices::ForceSensor>(scenario.force_sensor);
+  s->entry_ = scenario.procedure.entry_point;
+  std::string why;
+  s->assistant_ = make_assistant(scenario.assistant.method, scenario, start, &why);
+  if (!s->assistant_) {
+    if (error) *error = scenario.path + ": [assistant] method: " + why;
+    return nullptr;
+  }
+  s->status_.assistant_method = scenario.assistant.method;
+  s->manual_base_ = start;
+  const std::string& drive = scenario.assistant.drive;
+  if (drive == "scripted") s->status_.mode = DriveMode::Scripted;
+  if (drive == "manual") s->status_.mode = DriveMode::Manual;
+  if (drive == "assisted") s->status_.mode = DriveMode::Assisted;
+  if (drive == "autonomous") s->status_.mode = DriveMode::Autonomous;
   s->status_.scenario_name = scenario.name;
   for (const auto& w : warnings) s->status_.log.push_back("warning: " + w);
   s->status_.log.push_back("model: " + std::to_string(s->sim_->model().mesh.nodes.cols()) +
@@ -99,7 +115,10 @@ Pose Session::scripted_start() const {
 }
 
 Pose Session::commanded_base(double t) const {
-  if (status_.mode == DriveMode::Manual) return manual_base_;
+  if (status_.mode == DriveMode::Manual || status_.mode == DriveMode::Assisted ||
+      status_.mode == DriveMode::Autonomous) {
+    return manual_base_;
+  }
   if (status_.mode == DriveMode::Teleop && rig_) return rig_->needle_base();
   // scripted insertion: the tip starts `standoff` above the entry point and advances at
   // constant speed along the axis until it is `insertion_depth` beyond the entry point
@@ -118,6 +137,7 @@ void Session::step() {
   const bool teleop = status_.mode == DriveMode::Teleop && rig_;
   // teleoperation: the device ticks of (t - h, t] first, then the base where the tool is
   if (teleop) rig_->advance_to(t, snapshot_, recorder_.get());
+  if (status_.mode == DriveMode::Autonomous || exec_.active) execute(h);
   in.needle_base = commanded_base(t);
   const bool was_paused = sim_->paused();
   sim_->step(in);
@@ -172,11 +192,183 @@ void Session::set_mode(DriveMode mode) {
                                : "teleoperation: the scenario has no [teleop]");
     return;
   }
-  if (mode == DriveMode::Manual) manual_base_ = snapshot_.needle_base;
+  if (mode == DriveMode::Manual || mode == DriveMode::Assisted || mode == DriveMode::Autonomous) {
+    manual_base_ = snapshot_.needle_base;
+  }
+  exec_ = Execution{};
+  status_.execution.active = status_.execution.settling = false;
+  status_.execution.what.clear();
   status_.mode = mode;
-  status_.log.push_back(mode == DriveMode::Manual   ? "manual mode: the keyboard drives the needle"
-                        : mode == DriveMode::Teleop ? "teleoperation"
-                                                    : "scripted insertion");
+  const char* what = "scripted insertion";
+  switch (mode) {
+    case DriveMode::Manual: what = "manual mode: the keyboard drives the needle"; break;
+    case DriveMode::Teleop: what = "teleoperation"; break;
+    case DriveMode::Assisted:
+      what = "assisted mode: the keyboard drives the needle, the arrow shows the suggestion";
+      break;
+    case DriveMode::Autonomous: what = "autonomous mode: the robot executes the suggestions"; break;
+    case DriveMode::Scripted: break;
+  }
+  status_.log.push_back(std::string(what) + " (" + status_.assistant_method + ")");
+}
+
+bool Session::set_assistant(const std::string& method, std::string* error) {
+  std::string why;
+  std::unique_ptr<guidance::Assistant> a = make_assistant(method, scenario_, scripted_start(), &why);
+  if (!a) {
+    if (error) *error = why;
+    status_.log.push_back("error: " + why);
+    return false;
+  }
+  scenario_.assistant.method = method;
+  status_.assistant_method = method;
+  status_.log.push_back("assistant: " + method + " (the session restarts)");
+  reset();
+  return true;
+}
+
+void Session::use_assistant(std::unique_ptr<guidance::Assistant> assistant,
+                            const std::string& name) {
+  assistant_ = std::move(assistant);
+  status_.assistant_method = name;
+  exec_ = Execution{};
+}
+
+bool Session::apply_suggestion() {
+  if (status_.mode == DriveMode::Autonomous || status_.mode == DriveMode::Teleop) return false;
+  if (status_.mode != DriveMode::Assisted) set_mode(DriveMode::Assisted);
+  const guidance::Assistance& a = status_.assistance;
+  if (!a.valid || a.stale || !a.suggestion.any) return false;
+  if (a.suggestion.base_pose) {
+    manual_base_ = *a.suggestion.base_pose;
+    ++status_.execution.executed;
+    return true;
+  }
+  return latch(a);
+}
+
+// Takes a suggestion for execution. Insertion counts from the entry surface (the method sees
+// the tip there when it starts), so a tip still above the surface first goes down to it; a
+// suggested entry point (seed 001) is accepted once, before the tip reaches the surface.
+bool Session::latch(const guidance::Assistance& a) {
+  const guidance::Suggestion& s = a.suggestion;
+  Execution e;
+  e.rotation = s.rotation;
+  e.lateral = s.base_translation;
+  e.pivot = s.pivot;
+  e.insertion = s.insertion;
+  e.settle = settle_time(scenario_, s);
+  const Eigen::Vector3d dir = scenario_.procedure.direction.normalized();
+  if (last_tip_) {
+    const double depth = (last_tip_->position - entry_).dot(dir);
+    if (depth < 0.0 && s.insertion > 0.0) e.insertion += -depth;
+    if (depth < 0.0 && a.suggested_entry && !entry_accepted_) {
+      Eigen::Vector3d d = *a.suggested_entry - entry_;  // from the planned entry: the tip is
+      d -= d.dot(dir) * dir;                             // above it (its samples are noisy)
+      if (d.norm() > 5e-5) {
+        e.lateral += d;
+        e.pivot.reset();  // the entry move is a translation
+        entry_ = *a.suggested_entry;
+        entry_accepted_ = true;
+        char line[96];
+        std::snprintf(line, sizeof(line), "suggested entry accepted (%.1f mm from the planned one)",
+                      units::to_mm((entry_ - scenario_.procedure.entry_point).norm()));
+        status_.log.push_back(line);
+      }
+    }
+  }
+  e.active = std::abs(e.rotation) > 1e-6 || e.lateral.norm() > 1e-7 || std::abs(e.insertion) > 1e-7;
+  if (!e.active) return false;
+  exec_ = e;
+  status_.execution.active = true;
+  if (!s.text.empty()) {
+    char t[32];
+    std::snprintf(t, sizeof(t), "%.2f s: ", sim_->state().time);
+    status_.log.push_back(t + ("executing: " + s.text));
+  }
+  return true;
+}
+
+// One step of the execution at the [assistant] speed limits: rotation, then the lateral motion,
+// then the insertion; then the pause the method asked for. Stale assistance holds the base.
+void Session::execute(double h) {
+  ExecutionView& view = status_.execution;
+  const double t = sim_->state().time;
+  const guidance::Assistance& a = status_.assistance;
+  const AssistantSettings& lim = scenario_.assistant;
+  char buf[128];
+  view.settling = false;
+  if (a.stale) {
+    view.what = "holding: the assistance is stale (no fresh tip reading)";
+    return;
+  }
+  if (!exec_.active) {
+    if (status_.mode != DriveMode::Autonomous) return;
+    if (t < exec_.settle_until) {
+      view.settling = true;
+      std::snprintf(buf, sizeof(buf), "holding still %.1f s (the method measures at rest)",
+                    exec_.settle_until - t);
+      view.what = buf;
+      return;
+    }
+    if (!a.valid || !a.suggestion.any) {
+      view.what = a.valid ? "nothing suggested: holding" : "waiting for a tip reading";
+      return;
+    }
+    if (a.suggestion.base_pose) {
+      manual_base_ = *a.suggestion.base_pose;  // a continuous controller: its own limits
+      view.what = "following the controller: " + a.suggestion.text;
+      return;
+    }
+    if (!latch(a)) {
+      view.what = "on target: nothing to execute";
+      return;
+    }
+  }
+  Execution& e = exec_;
+  Pose& b = manual_base_;
+  if (std::abs(e.rotation) > 1e-6) {
+    const double d = std::clamp(e.rotation, -lim.max_rotation_speed * h, lim.max_rotation_speed * h);
+    b.linear() = b.linear() * Eigen::AngleAxisd(d, Eigen::Vector3d::UnitZ()).matrix();
+    e.rotation -= d;
+    std::snprintf(buf, sizeof(buf), "rotating the needle, %.0f deg left", units::to_deg(e.rotation));
+  } else if (e.lateral.norm() > 1e-7) {
+    const double n = e.lateral.norm();
+    const Eigen::Vector3d axis = b.linear().col(2);
+    const double arm = e.pivot ? (*e.pivot - b.translation()).dot(axis) : 0.0;
+    // a translation at the lateral speed limit; a turn about the pivot at the turn rate limit
+    const double limit = arm > 1e-3 ? lim.max_turn_speed * h * arm : lim.max_lateral_speed * h;
+    const Eigen::Vector3d step = e.lateral * std::min(1.0, limit / n);
+    if (arm > 1e-3) {
+      // a turn about the pivot that moves the base by `step`: ω × (b − p) = step with
+      // b − p = −arm·axis gives ω = (step × axis) / arm
+      const Eigen::Vector3d w = step.cross(axis) / arm;
+      const Eigen::Matrix3d r = Eigen::AngleAxisd(w.norm(), w.normalized()).matrix();
+      b.translation() = *e.pivot + r * (b.translation() - *e.pivot);
+      b.linear() = r * b.linear();
+    } else {
+      b.translation() += step;
+    }
+    e.lateral -= step;
+    std::snprintf(buf, sizeof(buf), "moving the base sideways, %.2f mm left", units::to_mm(e.lateral.norm()));
+  } else if (std::abs(e.insertion) > 1e-7) {
+    // at the procedure's insertion speed (the one the methods plan with), within the limit
+    const double v = std::min(lim.max_insertion_speed, scenario_.procedure.insertion_speed);
+    const double d = std::clamp(e.insertion, -v * h, v * h);
+    b.translation() += b.linear().col(2) * d;
+    e.insertion -= d;
+    std::snprintf(buf, sizeof(buf), "%s, %.1f mm left", d >= 0.0 ? "inserting" : "retracting",
+                  units::to_mm(std::abs(e.insertion)));
+  } else {
+    e.active = false;
+    e.settle_until = t + e.settle;
+    view.active = false;
+    ++view.executed;
+    view.what = "suggestion executed";
+    return;
+  }
+  view.active = true;
+  view.what = buf;
 }
 
 void Session::jog(const Eigen::Vector3d& translation, double rotation) {
@@ -191,7 +383,11 @@ void Session::jog(const Eigen::Vector3d& translation, double rotation) {
     m.set_pose(p);
     return;
   }
-  set_mode(DriveMode::Manual);
+  // the operator takes over: an autonomous session becomes assisted (the arrow stays)
+  if (status_.mode == DriveMode::Autonomous) set_mode(DriveMode::Assisted);
+  if (status_.mode != DriveMode::Assisted) set_mode(DriveMode::Manual);
+  exec_.active = false;
+  status_.execution.active = false;
   manual_base_.translation() += translation;
   manual_base_.linear() =
       manual_base_.linear() * Eigen::AngleAxisd(rotation, Eigen::Vector3d::UnitZ()).matrix();
@@ -206,8 +402,22 @@ void Session::reset() {
   events_logged_ = 0;
   next_history_depth_ = 0.0;
   tracker_ = std::make_unique<devices::EmTracker>(scenario_.em_tracker);
-  assistant_ = std::make_unique<guidance::StraightLineAssistant>();
+  force_sensor_ = std::make_unique<devices::ForceSensor>(scenario_.force_sensor);
+  std::string why;
+  // it was made from the same scenario once: it cannot fail now
+  if (auto a = make_assistant(scenario_.assistant.method, scenario_, sim_->state().needle_base, &why)) {
+    assistant_ = std::move(a);
+    status_.assistant_method = scenario_.assistant.method;
+  } else {
+    status_.log.push_back("error: " + why);
+  }
   last_tip_.reset();
+  last_force_.reset();
+  entry_ = scenario_.procedure.entry_point;
+  entry_accepted_ = false;
+  warned_.clear();
+  exec_ = Execution{};
+  status_.execution = ExecutionView{};
   status_.log.push_back("reset");
   if (rig_) {
     std::string error;
@@ -217,21 +427,51 @@ void Session::reset() {
   publish();
 }
 
-void Session::publish() {
-  sim_->fill_snapshot(snapshot_);
-  const std::optional<devices::EmSample> em = tracker_->sample(snapshot_);
-  if (em) last_tip_ = em;
-
+guidance::Measurements Session::measurements(const std::optional<devices::EmSample>& fresh) const {
   const ProcedureParams& p = scenario_.procedure;
   const Eigen::Vector3d dir = p.direction.normalized();
   guidance::Measurements m;
   m.time = snapshot_.time;
   m.tip = last_tip_;
-  m.entry_point = p.entry_point;
+  m.tip_fresh = fresh.has_value();
+  m.tip_age = last_tip_ ? snapshot_.time - last_tip_->time : 0.0;
+  m.base_force = last_force_;
+  // the robot's own reading of where it put the base, relative to the start pose
+  m.base_pose = snapshot_.needle_base;
+  const Pose start = scripted_start();
+  m.insertion = (m.base_pose.translation() - start.translation()).dot(dir);
+  const Eigen::Matrix3d r = start.linear().transpose() * m.base_pose.linear();
+  m.rotation = std::atan2(r(1, 0), r(0, 0));
+  m.entry_point = entry_;
   m.insertion_direction = dir;
   m.target = scenario_.targets.empty() ? Eigen::Vector3d(p.entry_point + dir * p.insertion_depth)
                                        : scenario_.targets.front().position;
+  if (scenario_.moreira.obstacle) {
+    m.obstacles.push_back({*scenario_.moreira.obstacle, scenario_.moreira.obstacle_radius});
+  }
+  return m;
+}
+
+void Session::publish() {
+  sim_->fill_snapshot(snapshot_);
+  const std::optional<devices::EmSample> em = tracker_->sample(snapshot_);
+  if (em) last_tip_ = em;
+  if (auto f = force_sensor_->sample(snapshot_)) last_force_ = f;
+
+  const ProcedureParams& p = scenario_.procedure;
+  const Eigen::Vector3d dir = p.direction.normalized();
+  const guidance::Measurements m = measurements(em);
   status_.assistance = assistant_->update(m);
+  for (const std::string& w : status_.assistance.warnings) {
+    // once per kind of warning: the same text with other numbers is not logged again
+    std::string kind;
+    for (char c : w) {
+      if (!std::isdigit(static_cast<unsigned char>(c)) && c != '.') kind += c;
+    }
+    if (std::find(warned_.begin(), warned_.end(), kind) != warned_.end()) continue;
+    if (warned_.size() < 64) warned_.push_back(kind);
+    status_.log.push_back("assistant: " + w);
+  }
   status_.time = snapshot_.time;
   status_.step = snapshot_.step;
   status_.insertion_depth = std::max(0.0, (snapshot_.needle_tip - p.entry_point).dot(dir));

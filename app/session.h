@@ -23,6 +23,18 @@ enum class DriveMode {
   Scripted,  // the scenario's procedure: insertion at constant speed (the demo)
   Manual,    // the operator moves the base with the keyboard (app/ui.h, Controls)
   Teleop,    // the slave robot of [teleop] carries the base, commanded by a master (teleop_rig.h)
+  Assisted,  // the operator drives (keyboard, as Manual) and the assistant's suggestion is shown
+             // as an arrow; apply_suggestion() executes the current one
+  Autonomous,  // the robot executes the assistant's suggestions itself, within the [assistant]
+               // speed limits (issue 7)
+};
+
+/// What the autonomous executor is doing (shown in the Procedure panel).
+struct ExecutionView {
+  bool active = false;        // a suggestion is being executed
+  bool settling = false;      // holding still after one (a method that measures at rest)
+  std::string what;           // e.g. "inserting 12.0 mm left", "waiting for the assistant"
+  int executed = 0;           // suggestions executed since the start
 };
 
 /// How a session is made (defaults: as the scenario says).
@@ -56,6 +68,8 @@ struct SessionStatus {
   std::vector<ForceSample> forces;           // every step, thinned to at most kMaxSamples
   TeleopView teleop;                         // the teleoperation (enabled: a [teleop] scenario)
   SessionScore score;                        // the training score so far (app/score.h)
+  std::string assistant_method;              // the running assistant ([assistant] method)
+  ExecutionView execution;                   // assisted / autonomous execution of suggestions
   static constexpr size_t kMaxSamples = 2000;  // bound on tip_trail and forces
 };
 
@@ -84,6 +98,17 @@ class Session {
   /// by `rotation` [rad] about its own axis (the needle axis), from the next step on. Switches
   /// to manual mode first if needed.
   void jog(const Eigen::Vector3d& translation, double rotation);
+  /// Replaces the assistant by `method` (app/assistants.h) and restarts the session from t = 0
+  /// (a model-based method's model must start where the world starts). False with `error`
+  /// when the method cannot be made; the old one then stays.
+  bool set_assistant(const std::string& method, std::string* error);
+  /// Runs a method made elsewhere (a custom one, or a test's) under `name`, from the next
+  /// step on; unlike set_assistant() it does not restart the session, and reset() returns to
+  /// the scenario's method.
+  void use_assistant(std::unique_ptr<guidance::Assistant> assistant, const std::string& name);
+  /// Assisted or manual mode: executes the current suggestion once (at the autonomous speed
+  /// limits); switches to assisted mode first. False when there is nothing to execute.
+  bool apply_suggestion();
   /// Teleoperation with the virtual master: presses or releases its pedal (the clutch). In
   /// teleop mode jog() moves the virtual master's handle (by translation / motion scale).
   void set_pedal(bool pressed);
@@ -105,6 +130,9 @@ class Session {
   Session() = default;
   Pose commanded_base(double t) const;
   Pose scripted_start() const;
+  void execute(double h);
+  bool latch(const guidance::Assistance& a);
+  guidance::Measurements measurements(const std::optional<devices::EmSample>& fresh) const;
   bool make_rig(std::string* error);
   void publish();
 
@@ -112,10 +140,27 @@ class Session {
   std::unique_ptr<sim::Simulation> sim_;
   std::unique_ptr<devices::EmTracker> tracker_;
   std::unique_ptr<guidance::Assistant> assistant_;
+  std::unique_ptr<devices::ForceSensor> force_sensor_;
   std::optional<devices::EmSample> last_tip_;
+  std::optional<devices::FtSample> last_force_;
+  Eigen::Vector3d entry_ = Eigen::Vector3d::Zero();  // the entry the assistant is given: the
+                                                     // scenario's, or a suggested one accepted
+  bool entry_accepted_ = false;
+  std::vector<std::string> warned_;  // assistant warnings already written to the log
+  // the execution of one suggestion (assisted / autonomous), in this order: rotation, lateral
+  // motion (a turn about `pivot` when set), insertion; then a pause of `settle_until`
+  struct Execution {
+    bool active = false;
+    double rotation = 0.0;                                  // left [rad]
+    Eigen::Vector3d lateral = Eigen::Vector3d::Zero();       // base motion left [m]
+    std::optional<Eigen::Vector3d> pivot;
+    double insertion = 0.0;                                 // left [m]
+    double settle = 0.0;                                    // pause after it [s]
+    double settle_until = -1.0;                             // [s]
+  } exec_;
   sim::Snapshot snapshot_;
   SessionStatus status_;
-  Pose manual_base_ = Pose::Identity();  // commanded base in manual mode
+  Pose manual_base_ = Pose::Identity();  // commanded base in manual, assisted and autonomous mode
   size_t events_logged_ = 0;             // snapshot events already written to the log
   double next_history_depth_ = 0.0;      // insertion depth of the next N_i fiducial [m]
   SessionOptions options_;

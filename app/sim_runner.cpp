@@ -25,7 +25,7 @@ SimulationRunner::~SimulationRunner() {
 void SimulationRunner::post(RunnerCommand c) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({c, std::nullopt});
+    queue_.push_back({c, std::nullopt, std::nullopt});
   }
   cv_.notify_all();
 }
@@ -33,7 +33,15 @@ void SimulationRunner::post(RunnerCommand c) {
 void SimulationRunner::post(const Jog& jog) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::Manual, jog});
+    queue_.push_back({RunnerCommand::Manual, jog, std::nullopt});
+  }
+  cv_.notify_all();
+}
+
+void SimulationRunner::post_assistant(const std::string& method) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back({RunnerCommand::Reset, std::nullopt, method});
   }
   cv_.notify_all();
 }
@@ -70,6 +78,11 @@ void SimulationRunner::loop() {
         session_.jog(q.jog->translation, q.jog->rotation);  // takes effect at the next step;
         continue;  // the real-time clock keeps running (jogs arrive every UI frame)
       }
+      if (q.assistant) {
+        session_.set_assistant(*q.assistant, nullptr);  // a failure is in the session's log
+        changed = true;
+        continue;
+      }
       switch (q.command) {
         case RunnerCommand::Start: running_ = true; break;
         case RunnerCommand::Pause: running_ = false; break;
@@ -83,6 +96,9 @@ void SimulationRunner::loop() {
         case RunnerCommand::Teleop: session_.set_mode(DriveMode::Teleop); break;
         case RunnerCommand::PedalDown: session_.set_pedal(true); break;
         case RunnerCommand::PedalUp: session_.set_pedal(false); break;
+        case RunnerCommand::Assisted: session_.set_mode(DriveMode::Assisted); break;
+        case RunnerCommand::Autonomous: session_.set_mode(DriveMode::Autonomous); break;
+        case RunnerCommand::ApplySuggestion: session_.apply_suggestion(); break;
       }
       changed = true;
     }

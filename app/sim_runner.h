@@ -31,7 +31,9 @@ struct Published {
 enum class RunnerCommand {
   Start, Pause, Toggle, Step, Reset, Manual, Scripted,
   Teleop,                // teleoperated drive (a [teleop] scenario, from its start)
-  PedalDown, PedalUp     // the virtual master's pedal
+  PedalDown, PedalUp,    // the virtual master's pedal
+  Assisted, Autonomous,  // drive modes with the assistant (issue 7)
+  ApplySuggestion,       // assisted mode: execute the current suggestion once
 };
 
 /// A manual move of the needle base (Session::jog), applied between steps.
@@ -57,6 +59,8 @@ class SimulationRunner {
   void post(RunnerCommand c);
   /// Queues a manual move of the base (switches the session to manual mode).
   void post(const Jog& jog);
+  /// Queues a change of the assistant (Session::set_assistant: the session restarts).
+  void post_assistant(const std::string& method);
   /// Takes the newest published state if there is one; returns true when it changed. UI only.
   bool update() { return buffer_.update(); }
   /// The newest published state taken by update(). UI only.
@@ -74,6 +78,7 @@ class SimulationRunner {
   struct Queued {
     RunnerCommand command = RunnerCommand::Start;
     std::optional<Jog> jog;  // set: a move instead of `command`
+    std::optional<std::string> assistant;  // set: an assistant change instead of `command`
   };
   std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <string>
 
+#include "app/assistants.h"
 #include "app/slice_view.h"
 #include "render/colormap.h"
 #include "sim/core/units.h"
@@ -113,7 +114,8 @@ const char* layer_name(const sim::Snapshot& s, int layer) {
 }
 
 // Rows of the Procedure panel, for its height, and of its teleoperation and score part.
-constexpr float kProcedureLines = 10.5f;
+constexpr float kProcedureLines = 11.5f;
+constexpr float kAssistLines = 4.0f;  // the suggestion (up to 3 wrapped lines) and the robot
 constexpr float kTeleopLines = 11.0f;
 
 // The teleoperation state and the training score (issue 6), under the Procedure table.
@@ -152,7 +154,7 @@ void teleop_rows(const SessionStatus& status) {
     ImGui::EndTable();
   }
 }
-constexpr float kControlsLines = 18.0f;
+constexpr float kControlsLines = 20.0f;
 
 // ---------------------------------------------------------------------------------------------
 // [SECTION] left column: Procedure, Timing, Scene, Log
@@ -173,11 +175,14 @@ void procedure_panel(const UiFrame& f) {
     ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
     row("time, step", "%.2f s, %lld", status.time, static_cast<long long>(status.step));
     row("drive", "%s",
-        status.mode == DriveMode::Manual   ? "manual (keyboard)"
+        status.mode == DriveMode::Manual       ? "manual (keyboard)"
+        : status.mode == DriveMode::Assisted   ? "assisted (keyboard + suggestion)"
+        : status.mode == DriveMode::Autonomous ? "autonomous (robot executes)"
         : status.mode == DriveMode::Teleop ? (status.teleop.operator_kind == "virtual"
                                                   ? "teleop (virtual master)"
                                                   : "teleop (scripted)")
                                            : "demo (scripted)");
+    row("assistant", "%s", status.assistant_method.c_str());
     row("insertion depth", "%.1f mm", units::to_mm(status.insertion_depth));
     row("target depth", "%.1f mm", units::to_mm(status.target_depth));
     if (a.valid) {
@@ -197,6 +202,20 @@ void procedure_panel(const UiFrame& f) {
       row("last event", "%s at %.1f mm", e.kind.c_str(), units::to_mm(e.depth_m));
     }
     ImGui::EndTable();
+  }
+  // the assistant's instruction and what the robot does with it (wrapped: they are long)
+  if (a.valid && a.stale) {
+    ImGui::TextColored(ImVec4(1.0f, 0.75f, 0.3f, 1.0f), "assistance stale: no fresh tip reading");
+  } else if (a.valid && !a.suggestion.text.empty()) {
+    ImGui::PushStyleColor(ImGuiCol_Text, ImVec4(0.45f, 1.0f, 0.55f, 1.0f));
+    ImGui::TextWrapped("suggestion: %s", a.suggestion.text.c_str());
+    ImGui::PopStyleColor();
+  }
+  if (!status.execution.what.empty() &&
+      (status.mode == DriveMode::Autonomous || status.mode == DriveMode::Assisted)) {
+    ImGui::PushStyleColor(ImGuiCol_Text, ImGui::GetStyleColorVec4(ImGuiCol_TextDisabled));
+    ImGui::TextWrapped("robot: %s", status.execution.what.c_str());
+    ImGui::PopStyleColor();
   }
   if (status.teleop.enabled) teleop_rows(status);
   for (const auto& w : a.warnings) {
@@ -471,6 +490,9 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   now.layers = s.topology ? s.topology->layer_names.size() : 1;
   now.warnings = f.status->assistance.warnings.size();
   now.teleop = f.status->teleop.enabled;
+  const auto& as = f.status->assistance;
+  now.assisting = (as.valid && (as.stale || !as.suggestion.text.empty())) ||
+                  f.status->mode == DriveMode::Autonomous || f.status->mode == DriveMode::Assisted;
   now.display_width = display.x;
   now.display_height = display.y;
   const ImGuiCond cond = now == layout ? ImGuiCond_FirstUseEver : ImGuiCond_Always;
@@ -478,7 +500,8 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
 
   // left column, heights fitted to the content; the Log takes the rest
   const float procedure = panel_height(kProcedureLines + static_cast<float>(now.warnings) +
-                                       (now.teleop ? kTeleopLines : 0.0f));
+                                       (now.teleop ? kTeleopLines : 0.0f) +
+                                       (now.assisting ? kAssistLines : 0.0f));
   const float timing = panel_height(5.5f + static_cast<float>(now.stages));
   const float scene = panel_height(3.5f + static_cast<float>(now.layers));
   float y = l.left_min.y;
@@ -539,12 +562,21 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   if (ImGui::Button("Reset", ImVec2(bw, 0.0f))) r.reset = true;
   ImGui::Text("%s, UI %.0f Hz", f.running ? "running" : "paused",
               static_cast<double>(ImGui::GetIO().Framerate));
-  int mode = f.status->mode == DriveMode::Manual ? 1 : f.status->mode == DriveMode::Teleop ? 2 : 0;
+  const DriveMode dm = f.status->mode;
+  int mode = dm == DriveMode::Manual       ? 1
+             : dm == DriveMode::Teleop     ? 2
+             : dm == DriveMode::Assisted   ? 3
+             : dm == DriveMode::Autonomous ? 4
+                                           : 0;
   ImGui::TextUnformatted("drive");
   ImGui::SameLine();
   if (ImGui::RadioButton("demo", &mode, 0)) r.mode = DriveMode::Scripted;
   ImGui::SameLine();
   if (ImGui::RadioButton("manual", &mode, 1)) r.mode = DriveMode::Manual;
+  ImGui::SameLine();
+  if (ImGui::RadioButton("assisted", &mode, 3)) r.mode = DriveMode::Assisted;
+  ImGui::Dummy(ImVec2(ImGui::CalcTextSize("drive").x, 0.0f));
+  if (ImGui::RadioButton("auto", &mode, 4)) r.mode = DriveMode::Autonomous;
   const TeleopView& tv = f.status->teleop;
   if (tv.enabled) {
     // teleoperation starts from the start pose: only at step 0 (after Reset)
@@ -552,6 +584,32 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
     const bool can = f.status->step == 0 || f.status->mode == DriveMode::Teleop;
     if (!can) ImGui::BeginDisabled();
     if (ImGui::RadioButton("teleop", &mode, 2)) r.mode = DriveMode::Teleop;
+    if (!can) ImGui::EndDisabled();
+  }
+  // the steering assistant (issue 7): picking another one restarts the session
+  const std::vector<std::string>& methods = assistant_methods();
+  int method = 0;
+  for (size_t i = 0; i < methods.size(); ++i) {
+    if (methods[i] == f.status->assistant_method) method = static_cast<int>(i);
+  }
+  ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 75.0f);
+  const auto getter = [](void* data, int i, const char** out) {
+    *out = (*static_cast<const std::vector<std::string>*>(data))[static_cast<size_t>(i)].c_str();
+    return true;
+  };
+  if (ImGui::Combo("assistant", &method, getter,
+                   const_cast<void*>(static_cast<const void*>(&methods)),
+                   static_cast<int>(methods.size())) &&
+      methods[static_cast<size_t>(method)] != f.status->assistant_method) {
+    r.assistant = methods[static_cast<size_t>(method)];
+  }
+  ImGui::PopItemWidth();
+  if (dm == DriveMode::Assisted || dm == DriveMode::Manual) {
+    const auto& sug = f.status->assistance.suggestion;
+    const bool can = f.status->assistance.valid && !f.status->assistance.stale && sug.any &&
+                     !f.status->execution.active;
+    if (!can) ImGui::BeginDisabled();
+    if (ImGui::Button("apply suggestion (Enter)")) r.apply_suggestion = true;
     if (!can) ImGui::EndDisabled();
   }
   if (tv.enabled && f.status->mode == DriveMode::Teleop && tv.operator_kind == "virtual") {
@@ -686,12 +744,14 @@ void draw_path_legend(const UiLayout& l) {
     bool dashed;
   } items[] = {{"planned", kPlannedColor, true},
                {"predicted", kPredictedColor, true},
-               {"tip trail", kTrailColor, false}};
+               {"tip trail", kTrailColor, false},
+               {"suggestion", kSuggestionColor, false}};
+  constexpr int kItems = 4;
   const float line = ImGui::GetTextLineHeightWithSpacing();
-  const ImVec2 at(l.view_min.x + 8.0f, l.view_max.y - 3.0f * line - 8.0f);
-  draw->AddRectFilled(ImVec2(at.x - 4.0f, at.y - 4.0f), ImVec2(at.x + 110.0f, at.y + 3.0f * line + 2.0f),
+  const ImVec2 at(l.view_min.x + 8.0f, l.view_max.y - kItems * line - 8.0f);
+  draw->AddRectFilled(ImVec2(at.x - 4.0f, at.y - 4.0f), ImVec2(at.x + 110.0f, at.y + kItems * line + 2.0f),
                       IM_COL32(10, 11, 14, 170), 4.0f);
-  for (int i = 0; i < 3; ++i) {
+  for (int i = 0; i < kItems; ++i) {
     const float y = at.y + line * static_cast<float>(i) + 0.5f * ImGui::GetFontSize();
     const ImU32 c = to_imgui(items[i].color);
     if (items[i].dashed) {

@@ -60,6 +60,7 @@ struct PanelLayout {
   size_t layers = 0;             // rows of the Scene table
   size_t warnings = 0;           // warning lines of the Procedure panel
   bool teleop = false;           // the Procedure panel has its teleoperation and score part
+  bool assisting = false;        // the Procedure panel shows a suggestion or the robot's state
   float display_width = -1.0f;   // [px]
   float display_height = -1.0f;  // [px]
   bool operator==(const PanelLayout&) const = default;
@@ -77,6 +78,8 @@ struct ControlRequests {
   bool reset = false;           // Reset clicked
   bool frame_view = false;      // Frame clicked (fit the tissue box in the view)
   std::optional<DriveMode> mode;               // a drive mode was picked
+  std::optional<std::string> assistant;        // another assistant method was picked
+  bool apply_suggestion = false;               // "apply" clicked (assisted mode)
   std::optional<bool> pedal;                   // the virtual master's pedal was set
   std::optional<render::CameraPreset> preset;  // a camera preset was picked
 };

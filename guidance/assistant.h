@@ -52,6 +52,16 @@ struct Suggestion {
                                                      // method's pivot (seed 001: the tip by
                                                      // default, or the entry point) [rad]
   Eigen::Vector3d lateral_axis = Eigen::Vector3d::Zero();  // axis of that rotation (unit)
+  std::optional<Eigen::Vector3d> pivot;              // set: base_translation is made by
+                                                     // turning the base about this point (the
+                                                     // needle keeps passing through it), e.g.
+                                                     // seed 001's lateral steering about N_i
+  std::optional<Pose> base_pose;                     // set: a continuous controller's absolute
+                                                     // base command for the next step (it then
+                                                     // replaces the increments above)
+  double settle = 0.0;                               // after executing this, hold the base still
+                                                     // this long before the next one [s] (a
+                                                     // method that measures the needle at rest)
   std::string text;                                  // the operator's instruction, e.g.
                                                      // "rotate 180° then insert 12 mm"
 };

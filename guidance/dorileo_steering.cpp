@@ -287,6 +287,7 @@ void DorileoSteering::fill_prediction(const Measurements& m, Assistance& a) cons
   Suggestion& s = a.suggestion;
   s.insertion = next;
   s.any = true;
+  s.settle = p_.settle_time + p_.averaging_time + 0.1;
   if (measured_nodes() == 0) {
     // no steering at i = 0 (φ_0 = 0): the entry point is the correction
     s.text = fmt("place the tip at the suggested entry, then insert %.1f mm", next * 1e3);
@@ -335,6 +336,9 @@ void DorileoSteering::fill_prediction(const Measurements& m, Assistance& a) cons
   s.base_translation = shift;
   s.lateral_angle = mag;
   s.lateral_axis = turn_axis.normalized();
+  // the pivot of the lateral motion is the tip N_i at rest (seed 001, §2.2: the axis turns about
+  // N_i), and the next node needs the needle at rest again
+  if (m.tip) s.pivot = m.tip->position;
   s.text = fmt("steer %.2f deg (move the base %.1f mm laterally), then insert %.1f mm",
                mag * 180.0 / kPi, shift.norm() * 1e3, next * 1e3);
 }

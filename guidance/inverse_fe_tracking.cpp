@@ -199,6 +199,7 @@ Assistance InverseFeTracker::update(const Measurements& m) {
   a.suggestion.any = true;
   a.suggestion.base_translation = dx.head<3>();
   a.suggestion.rotation = dx.tail<3>().dot(m.base_pose.linear().col(2));
+  a.suggestion.base_pose = command_;
   char buf[160];
   std::snprintf(buf, sizeof(buf), "move the base %.2f mm, turn it %.2f deg",
                 dx.head<3>().norm() * 1e3, dx.tail<3>().norm() * 180.0 / 3.14159265358979);

@@ -961,6 +961,20 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
       return std::max(path.radius, 0.5f * path.min_pixels * metres_per_pixel(p));
     };
     if (path.points.size() < 2) continue;
+    if (path.arrow) {
+      // the head: a cone 2.5 times the shaft's width, 6 head radii long, its point at the end
+      const Eigen::Vector3f tip = path.points.back();
+      const Eigen::Vector3f back = tip - path.points[path.points.size() - 2];
+      if (back.squaredNorm() > 1e-16f) {
+        const float head = 2.5f * radius_at(tip);
+        const Eigen::Vector3f base = tip - back.normalized() * (6.0f * head);
+        const float length = (tip - base).norm();
+        auto cone_at = [&](const Eigen::Vector3f& q) {
+          return head * std::max(0.0f, 1.0f - (q - base).norm() / length);
+        };
+        build_tube({base, tip}, cone_at, path.color, r.vertices, r.indices, false, false);
+      }
+    }
     if (path.dash <= 0.0f) {
       build_tube(path.points, radius_at, path.color, r.vertices, r.indices, false, false);
       continue;

@@ -98,6 +98,8 @@ struct PathOverlay {
   float radius = 0.0003f;                           // tube radius [m]
   float min_pixels = 3.0f;                          // minimum on-screen width [px]
   float dash = 0.0f;                                // dash length [m]; 0 = solid
+  bool arrow = false;                               // a cone head at the last point (the
+                                                    // steering-suggestion arrow)
 };
 
 /// What to draw and how; plain settings, defaults give the standard view.

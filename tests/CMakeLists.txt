@@ -39,6 +39,7 @@ acus_test(app_tests
           app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
           app/dorileo_experiment_test.cpp
           app/moreira_experiment_test.cpp
+          app/assistant_session_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 

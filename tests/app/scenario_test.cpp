@@ -439,7 +439,7 @@ INSTANTIATE_TEST_SUITE_P(
         // unknown keys, top level and nested
         BadCase{"UnknownTopLevelTable", kBase + "[neddle]\nbeams = 3\n",
                 "x.toml:9: unknown key 'neddle' (expected one of: scenario, simulation, phantom, "
-                "needle, interaction, procedure, targets, probes, devices, teleop, bench, dorileo, moreira)"},
+                "needle, interaction, procedure, targets, probes, devices, teleop, bench, dorileo, moreira, assistant)"},
         BadCase{
             "UnknownPhantomKey", "[scenario]\nname = \"x\"\n[phantom]\nsise_mm = [60, 60, 50]\n",
             "x.toml:4: unknown key 'phantom.sise_mm' (expected one of: size_mm, mesh, mesh_unit, "

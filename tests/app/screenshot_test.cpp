@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "app/overlays.h"
 #include "app/scenario.h"
 #include "app/session.h"
 #include "app/ui.h"
@@ -246,7 +247,7 @@ TEST_F(Screenshot, PanelsColourBarAndSliceViews) {
     const int lx0 = static_cast<int>(l.left_min.x) + 4, lx1 = static_cast<int>(l.left_max.x) - 4;
     const int rx0 = static_cast<int>(l.right_min.x) + 4, rx1 = static_cast<int>(l.right_max.x) - 4;
     for (const Rect r : {Rect{lx0, 30, lx1, 200}, Rect{lx0, 260, lx1, 420}, Rect{lx0, 480, lx1, 560},
-                         Rect{rx0, 30, rx1, 300}, Rect{rx0, 360, rx1, 420}}) {
+                         Rect{rx0, 30, rx1, 300}, Rect{rx0, 410, rx1, 470}}) {
       EXPECT_GT(fraction(default_, r, is_text), 0.01) << "no text at " << r.x0 << ", " << r.y0;
       EXPECT_GT(fraction(default_, r, is_window_background), 0.4) << "no panel at " << r.x0
                                                                    << ", " << r.y0;
@@ -346,6 +347,49 @@ TEST_F(Screenshot, MatchesTheReferenceImage) {
   EXPECT_LE(share, 0.01) << off << " pixels differ from " << ref_path
                          << " (regenerate it as tests/app/data/README.md says if the change is "
                             "intended)";
+}
+
+// The steering-suggestion arrows (issue 5 with issue 7's assistants): the autonomous Dorileo
+// scenario at 2.3 s is turning the base about the tip; the session run in this process to the
+// same time (deterministic) gives the arrows, whose projected shafts must be drawn in the
+// suggestion colour, and the mirror image of the lateral arrow (the other side of the needle)
+// must not be.
+TEST(ScreenshotArrows, SuggestionArrowsAreDrawnWhereTheyProject) {
+  const std::string path = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/assisted-dorileo.toml";
+  const fs::path out = fs::temp_directory_path() / ("acus_arrows_" + std::to_string(::getpid()) + ".png");
+  const cv::Mat image = screenshot(path, 2.3, out);
+  std::error_code ignored;
+  fs::remove(out, ignored);
+  ASSERT_FALSE(image.empty()) << "acus screenshot failed for " << path;
+  const app::ScenarioLoad load = app::load_scenario(path);
+  ASSERT_TRUE(load.ok()) << load.error;
+  std::string error;
+  auto session = app::Session::create(*load.scenario, &error);
+  ASSERT_TRUE(session) << error;
+  render::OrbitCamera camera;
+  app::frame_tissue(app::compute_layout(kWidth, kHeight), session->snapshot(), camera);
+  session->run_until(2.3);
+  const auto arrows = app::suggestion_arrows(*load.scenario, session->status(), session->snapshot());
+  ASSERT_FALSE(arrows.empty()) << "no suggestion at 2.3 s: " << session->status().assistance.suggestion.text;
+  auto green = [](const Eigen::Vector3f& c) {
+    const Eigen::Vector3f k = chroma(c), g = chroma(app::kSuggestionColor);
+    return (k - g).norm() < 0.05f && c.y() > 0.35f;
+  };
+  for (const render::PathOverlay& a : arrows) {
+    ASSERT_GE(a.points.size(), 2u);
+    const Eigen::Vector3f mid = 0.5f * (a.points.front() + a.points[a.points.size() / 2]);
+    const Eigen::Vector2f p = project(camera, mid.cast<double>());
+    const Rect at{static_cast<int>(p.x()) - 3, static_cast<int>(p.y()) - 3,
+                  static_cast<int>(p.x()) + 4, static_cast<int>(p.y()) + 4};
+    EXPECT_GT(fraction(image, at, green), 0.1) << "no arrow at " << p.transpose();
+  }
+  // negative control: the lateral arrow's mirror image about its start
+  const render::PathOverlay& lateral = arrows.front();
+  const Eigen::Vector3f mirror = 2.0f * lateral.points.front() - lateral.points.back();
+  const Eigen::Vector2f q = project(camera, mirror.cast<double>());
+  const Rect off{static_cast<int>(q.x()) - 3, static_cast<int>(q.y()) - 3,
+                 static_cast<int>(q.x()) + 4, static_cast<int>(q.y()) + 4};
+  EXPECT_LT(fraction(image, off, green), 0.02);
 }
 
 }  // namespace

@@ -1,0 +1,244 @@
+// The session's steering assistant (issue 7): the [assistant] table, every method made from a
+// scenario, and the execution of suggestions in assisted and autonomous mode (rotation, the
+// lateral motion about a pivot, insertion, the pause, and holding on stale assistance).
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "app/assistants.h"
+#include "app/scenario.h"
+#include "app/session.h"
+#include "sim/core/units.h"
+
+namespace acus::app {
+namespace {
+
+std::string small_text(const std::string& extra) {
+  return std::string(R"([scenario]
+name = "assisted"
+[phantom]
+size_mm = [20, 20, 20]
+[phantom.generator]
+element_size_mm = 5
+refined_size_mm = 5
+depth_size_mm = 5
+[[phantom.layers]]
+name = "gel"
+thickness_mm = 10
+young_modulus_kpa = 25
+[[phantom.layers]]
+name = "stiff"
+thickness_mm = 10
+young_modulus_kpa = 60
+[procedure]
+standoff_mm = 2
+insertion_speed_mm_s = 5
+insertion_depth_mm = 15
+)") + extra;
+}
+
+Scenario small(const std::string& extra) {
+  const ScenarioLoad load = parse_scenario(small_text(extra), "assisted.toml");
+  EXPECT_TRUE(load.ok()) << load.error;
+  return load.ok() ? *load.scenario : Scenario{};
+}
+
+TEST(AssistantTable, ReadsEveryKeyInSi) {
+  const Scenario s = small(R"([assistant]
+method = "dorileo-steering"
+drive = "autonomous"
+model_stiffness_factor = 1.3
+tissue_stiffness_n_per_m = 130
+max_insertion_speed_mm_s = 4
+max_lateral_speed_mm_s = 1.5
+max_rotation_speed_deg_s = 90
+max_turn_speed_deg_s = 20
+settle_s = 0.25
+)");
+  EXPECT_EQ(s.assistant.method, "dorileo-steering");
+  EXPECT_EQ(s.assistant.drive, "autonomous");
+  EXPECT_DOUBLE_EQ(s.assistant.model_stiffness_factor, 1.3);
+  EXPECT_DOUBLE_EQ(s.assistant.tissue_stiffness, 130.0);
+  EXPECT_DOUBLE_EQ(s.assistant.max_insertion_speed, 0.004);
+  EXPECT_DOUBLE_EQ(s.assistant.max_lateral_speed, 0.0015);
+  EXPECT_NEAR(s.assistant.max_rotation_speed, units::kPi / 2.0, 1e-12);
+  EXPECT_NEAR(s.assistant.max_turn_speed, units::kPi / 9.0, 1e-12);
+  EXPECT_DOUBLE_EQ(s.assistant.settle, 0.25);
+  // defaults: the straight-line predictor, the scenario's drive, no mismatch
+  const Scenario d = small("");
+  EXPECT_EQ(d.assistant.method, "straight-line");
+  EXPECT_EQ(d.assistant.drive, "");
+  EXPECT_LT(d.assistant.settle, 0.0);
+}
+
+TEST(AssistantTable, BadValuesNameFileLineAndKey) {
+  struct Case {
+    const char* text;
+    const char* expect;
+  };
+  const Case cases[] = {
+      {"[assistant]\nmethod = \"magic\"\n", "assistant.method"},
+      {"[assistant]\ndrive = \"fly\"\n", "assistant.drive"},
+      {"[assistant]\nmodel_stiffness_factor = 0\n", "assistant.model_stiffness_factor"},
+      {"[assistant]\nmax_rotation_speed_deg_s = -1\n", "assistant.max_rotation_speed_deg_s"},
+      {"[assistant]\nspeed = 3\n", "assistant.speed"},
+  };
+  for (const Case& c : cases) {
+    const ScenarioLoad load = parse_scenario(small_text(c.text), "bad.toml");
+    ASSERT_FALSE(load.ok()) << c.text;
+    EXPECT_NE(load.error.find("bad.toml:"), std::string::npos) << load.error;
+    EXPECT_NE(load.error.find(c.expect), std::string::npos) << load.error;
+  }
+}
+
+TEST(Assistants, EveryMethodIsMadeFromAScenarioAndRunsInASession) {
+  for (const std::string& method : assistant_methods()) {
+    Scenario s = small("[assistant]\nmethod = \"" + method + "\"\n");
+    std::string error;
+    auto session = Session::create(s, &error);
+    ASSERT_TRUE(session) << method << ": " << error;
+    EXPECT_EQ(session->status().assistant_method, method);
+    session->run_until(0.8);  // the tip reaches the surface and goes in 2 mm
+    EXPECT_FALSE(session->simulation().paused()) << method;
+    EXPECT_TRUE(session->status().assistance.valid) << method;
+  }
+  std::string error;
+  EXPECT_FALSE(make_assistant("nope", small(""), Pose::Identity(), &error));
+  EXPECT_NE(error.find("unknown assistant method 'nope'"), std::string::npos) << error;
+  EXPECT_NE(error.find("dorileo-steering"), std::string::npos) << error;
+}
+
+TEST(Assistants, SwitchingTheMethodRestartsTheSession) {
+  std::string error;
+  auto session = Session::create(small(""), &error);
+  ASSERT_TRUE(session) << error;
+  session->run_until(0.2);
+  ASSERT_GT(session->status().step, 0);
+  ASSERT_TRUE(session->set_assistant("moreira-curvature", &error)) << error;
+  EXPECT_EQ(session->status().step, 0);
+  EXPECT_EQ(session->status().assistant_method, "moreira-curvature");
+  EXPECT_FALSE(session->set_assistant("nope", &error));
+  EXPECT_EQ(session->status().assistant_method, "moreira-curvature");
+}
+
+// A method with one fixed suggestion, or stale assistance.
+class FixedAssistant final : public guidance::Assistant {
+ public:
+  explicit FixedAssistant(guidance::Suggestion s, bool stale = false) : s_(std::move(s)), stale_(stale) {}
+  const char* name() const override { return "fixed"; }
+  guidance::Assistance update(const guidance::Measurements& m) override {
+    guidance::Assistance a;
+    a.valid = m.tip.has_value();
+    a.stale = stale_;
+    a.suggestion = s_;
+    last_ = m;
+    return a;
+  }
+  guidance::Measurements last_;
+
+ private:
+  guidance::Suggestion s_;
+  bool stale_;
+};
+
+TEST(Execution, AutonomousModeRotatesTurnsAboutThePivotInsertsThenPauses) {
+  Scenario sc = small(R"([devices.em_tracker]
+position_noise_mm = 0
+direction_noise_deg = 0
+[assistant]
+max_insertion_speed_mm_s = 5
+max_lateral_speed_mm_s = 2
+max_rotation_speed_deg_s = 180
+)");
+  sc.model.interaction.enabled = false;  // a kinematic needle: the geometry is exact
+  std::string error;
+  auto session = Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  const double h = sc.model.solver.time_step;
+  const Pose b0 = session->snapshot().needle_base;
+  const Eigen::Vector3d axis0 = b0.linear().col(2);
+  const Eigen::Vector3d pivot = b0.translation() + axis0 * 0.1;  // 10 cm down the needle
+  guidance::Suggestion s;
+  s.any = true;
+  s.rotation = 0.3;                                    // 0.3 rad at π rad/s
+  s.base_translation = Eigen::Vector3d(0.001, 0, 0);   // 1 mm at 100 mm: 0.01 rad at 10 deg/s
+  s.pivot = pivot;
+  s.insertion = 0.002;                                 // 2 mm at 5 mm/s
+  s.settle = 0.3;
+  auto* fixed = new FixedAssistant(s);
+  session->use_assistant(std::unique_ptr<guidance::Assistant>(fixed), "fixed");
+  session->set_mode(DriveMode::Autonomous);
+  // the tip starts 2 mm above the entry: insertion counts from the surface, so 2 + 2 mm
+  const double rot_time = 0.3 / units::kPi, lat_time = 0.01 / (10 * units::kDeg),
+               ins_time = 0.004 / 0.005;
+  session->run_until(rot_time + lat_time + ins_time + 4 * h);
+  EXPECT_EQ(session->status().execution.executed, 1);
+  const Pose b1 = session->snapshot().needle_base;
+  const Eigen::Vector3d axis1 = b1.linear().col(2);
+  // the axial roll: 0.3 rad about the needle axis
+  const Eigen::Matrix3d r = b0.linear().transpose() * b1.linear();
+  EXPECT_NEAR(std::atan2(r(1, 0), r(0, 0)), 0.3, 2e-3);
+  // the axis still passes through the pivot (a turn about it, not a shift)
+  const Eigen::Vector3d off = (pivot - b1.translation()) - (pivot - b1.translation()).dot(axis1) * axis1;
+  EXPECT_LT(off.norm(), 1e-5);
+  // the base moved sideways by the suggested 1 mm (up to the arc's second-order term) and
+  // 4 mm down the new axis
+  const Eigen::Vector3d d = b1.translation() - b0.translation();
+  EXPECT_NEAR((d - d.dot(axis1) * axis1).x(), 0.001, 2e-5);
+  EXPECT_NEAR(d.dot(axis1), 0.004, 2e-5);
+  // the pause: nothing moves for 0.3 s, then the (same) suggestion is executed again
+  session->run_until(session->status().time + 0.25);
+  EXPECT_TRUE(session->status().execution.settling);
+  EXPECT_LT((session->snapshot().needle_base.translation() - b1.translation()).norm(), 1e-15);
+  session->run_until(session->status().time + 0.2);
+  EXPECT_TRUE(session->status().execution.active);
+  // the measurements carry the robot's own readings: insertion and roll from the start pose
+  EXPECT_GT(fixed->last_.insertion, 0.0035);
+  EXPECT_GT(fixed->last_.rotation, 0.3);
+}
+
+TEST(Execution, StaleAssistanceHoldsTheBase) {
+  Scenario sc = small("");
+  std::string error;
+  auto session = Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  guidance::Suggestion s;
+  s.any = true;
+  s.insertion = 0.01;
+  session->use_assistant(std::make_unique<FixedAssistant>(s, true), "stale");
+  session->set_mode(DriveMode::Autonomous);
+  const Pose b0 = session->snapshot().needle_base;
+  session->run_until(0.3);
+  EXPECT_LT((session->snapshot().needle_base.translation() - b0.translation()).norm(), 1e-15);
+  EXPECT_NE(session->status().execution.what.find("stale"), std::string::npos);
+  EXPECT_FALSE(session->apply_suggestion());  // assisted: nothing to apply either
+}
+
+TEST(Execution, AssistedModeAppliesOneSuggestionOnRequest) {
+  Scenario sc = small("");
+  sc.model.interaction.enabled = false;
+  std::string error;
+  auto session = Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  guidance::Suggestion s;
+  s.any = true;
+  s.base_translation = Eigen::Vector3d(0, 0.0005, 0);  // no pivot: a translation
+  session->use_assistant(std::make_unique<FixedAssistant>(s), "fixed");
+  session->set_mode(DriveMode::Assisted);
+  const Pose b0 = session->snapshot().needle_base;
+  session->run_until(0.2);  // assisted: the operator drives; nothing happens by itself
+  EXPECT_LT((session->snapshot().needle_base.translation() - b0.translation()).norm(), 1e-15);
+  ASSERT_TRUE(session->apply_suggestion());
+  session->run_until(0.6);
+  const Eigen::Vector3d d = session->snapshot().needle_base.translation() - b0.translation();
+  EXPECT_NEAR(d.y(), 0.0005, 1e-9);
+  EXPECT_EQ(session->status().execution.executed, 1);
+  // only once: it does not repeat by itself
+  session->run_until(1.0);
+  EXPECT_NEAR((session->snapshot().needle_base.translation() - b0.translation()).y(), 0.0005, 1e-9);
+  EXPECT_EQ(session->status().mode, DriveMode::Assisted);
+}
+
+}  // namespace
+}  // namespace acus::app
