@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <memory>
 #include <optional>
 #include <opencv2/core.hpp>
@@ -310,6 +311,17 @@ int run_gui(Session& session, std::string* error) {
       }
     }
     if (req.assistant) runner.post_assistant(*req.assistant);
+    if (req.record) {
+      if (*req.record) {
+        // a new file in the working directory, named by the wall-clock time
+        char name[64];
+        const std::time_t now = std::time(nullptr);
+        std::strftime(name, sizeof(name), "acus-%Y%m%d-%H%M%S.acrec", std::localtime(&now));
+        runner.post_record(name);
+      } else {
+        runner.post(RunnerCommand::StopRecording);
+      }
+    }
     // assisted mode: the Controls button or Enter executes the current suggestion once
     if (req.apply_suggestion ||
         (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_ENTER, false) &&

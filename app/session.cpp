@@ -418,6 +418,7 @@ void Session::reset() {
   warned_.clear();
   exec_ = Execution{};
   status_.execution = ExecutionView{};
+  status_.devices = DevicesView{};
   status_.log.push_back("reset");
   if (rig_) {
     std::string error;
@@ -454,9 +455,31 @@ guidance::Measurements Session::measurements(const std::optional<devices::EmSamp
 
 void Session::publish() {
   sim_->fill_snapshot(snapshot_);
-  const std::optional<devices::EmSample> em = tracker_->sample(snapshot_);
+  // the EM frame (tip and references; the same random streams as EmTracker::sample)
+  std::optional<devices::EmSample> em;
+  DevicesView& dv = status_.devices;
+  if (const std::optional<devices::EmFrame> frame = tracker_->sample_frame(snapshot_)) {
+    ++dv.em_frames;
+    dv.em_last_time = frame->time;
+    dv.em_tip_status = devices::to_string(frame->tip_status);
+    dv.em_references.clear();
+    for (const auto& r : frame->references) dv.em_references.push_back(devices::to_string(r.status));
+    if (frame->tip_status == devices::ToolStatus::kOk) {
+      em = frame->tip;
+    } else {
+      ++dv.em_tip_missing;
+    }
+  }
   if (em) last_tip_ = em;
   if (auto f = force_sensor_->sample(snapshot_)) last_force_ = f;
+  dv.em_rate = tracker_->params().rate;
+  dv.em_noise_rms = tracker_->params().position_noise * std::sqrt(3.0);
+  dv.ft_rate = force_sensor_->params().rate;
+  dv.ft_samples = force_sensor_->samples();
+  dv.ft_saturated = force_sensor_->saturated_samples();
+  dv.has_ft = last_force_.has_value();
+  if (last_force_) dv.ft = *last_force_;
+  dv.ft_bias = force_sensor_->force_bias();
 
   const ProcedureParams& p = scenario_.procedure;
   const Eigen::Vector3d dir = p.direction.normalized();

@@ -51,6 +51,23 @@ struct ForceSample {
   double lateral = 0.0;  // magnitude of the force across the axis [N]
 };
 
+/// The simulated sensors as the Devices panel shows them (issue 6 item 5).
+struct DevicesView {
+  double em_rate = 0.0;                     // EM tracker sample rate [Hz]
+  int64_t em_frames = 0;                    // EM frames so far
+  int64_t em_tip_missing = 0;               // frames whose tip was not tracked (dropout, volume)
+  double em_last_time = -1.0;               // time of the newest frame [s]; < 0: none yet
+  std::string em_tip_status = "none";       // status of the tip sensor in the newest frame
+  std::vector<std::string> em_references;   // status of each 6-DOF reference in it
+  double em_noise_rms = 0.0;                // configured tip noise, 3-D RMS [m]
+  double ft_rate = 0.0;                     // force/torque sensor rate [Hz]
+  uint64_t ft_samples = 0;                  // readings so far
+  uint64_t ft_saturated = 0;                // readings with a clamped axis
+  bool has_ft = false;
+  devices::FtSample ft;                     // the newest reading
+  Eigen::Vector3d ft_bias = Eigen::Vector3d::Zero();  // the sensor's current bias [N]
+};
+
 /// Numbers the panels show, gathered after each step.
 struct SessionStatus {
   std::string scenario_name;
@@ -70,6 +87,7 @@ struct SessionStatus {
   SessionScore score;                        // the training score so far (app/score.h)
   std::string assistant_method;              // the running assistant ([assistant] method)
   ExecutionView execution;                   // assisted / autonomous execution of suggestions
+  DevicesView devices;                       // the simulated sensors
   static constexpr size_t kMaxSamples = 2000;  // bound on tip_trail and forces
 };
 
@@ -118,6 +136,8 @@ class Session {
   bool start_recording(const std::string& path, std::string* error);
   /// Writes the end record (counts, score) and closes the recording; true when none is open.
   bool finish_recording(std::string* error);
+  /// Appends a line to the Log panel's log.
+  void log(const std::string& line) { status_.log.push_back(line); }
   /// The teleoperation rig, null without [teleop].
   const TeleopRig* teleop() const { return rig_.get(); }
 

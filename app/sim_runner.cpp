@@ -25,7 +25,7 @@ SimulationRunner::~SimulationRunner() {
 void SimulationRunner::post(RunnerCommand c) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({c, std::nullopt, std::nullopt});
+    queue_.push_back({c, std::nullopt, std::nullopt, std::nullopt});
   }
   cv_.notify_all();
 }
@@ -33,7 +33,15 @@ void SimulationRunner::post(RunnerCommand c) {
 void SimulationRunner::post(const Jog& jog) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::Manual, jog, std::nullopt});
+    queue_.push_back({RunnerCommand::Manual, jog, std::nullopt, std::nullopt});
+  }
+  cv_.notify_all();
+}
+
+void SimulationRunner::post_record(const std::string& path) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back({RunnerCommand::StopRecording, std::nullopt, std::nullopt, path});
   }
   cv_.notify_all();
 }
@@ -41,7 +49,7 @@ void SimulationRunner::post(const Jog& jog) {
 void SimulationRunner::post_assistant(const std::string& method) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::Reset, std::nullopt, method});
+    queue_.push_back({RunnerCommand::Reset, std::nullopt, method, std::nullopt});
   }
   cv_.notify_all();
 }
@@ -78,6 +86,12 @@ void SimulationRunner::loop() {
         session_.jog(q.jog->translation, q.jog->rotation);  // takes effect at the next step;
         continue;  // the real-time clock keeps running (jogs arrive every UI frame)
       }
+      if (q.record) {
+        std::string error;
+        if (!session_.start_recording(*q.record, &error)) session_.log("error: " + error);
+        changed = true;
+        continue;
+      }
       if (q.assistant) {
         session_.set_assistant(*q.assistant, nullptr);  // a failure is in the session's log
         changed = true;
@@ -99,6 +113,11 @@ void SimulationRunner::loop() {
         case RunnerCommand::Assisted: session_.set_mode(DriveMode::Assisted); break;
         case RunnerCommand::Autonomous: session_.set_mode(DriveMode::Autonomous); break;
         case RunnerCommand::ApplySuggestion: session_.apply_suggestion(); break;
+        case RunnerCommand::StopRecording: {
+          std::string error;
+          if (!session_.finish_recording(&error)) session_.log("error: " + error);
+          break;
+        }
       }
       changed = true;
     }

@@ -34,6 +34,7 @@ enum class RunnerCommand {
   PedalDown, PedalUp,    // the virtual master's pedal
   Assisted, Autonomous,  // drive modes with the assistant (issue 7)
   ApplySuggestion,       // assisted mode: execute the current suggestion once
+  StopRecording,         // Session::finish_recording
 };
 
 /// A manual move of the needle base (Session::jog), applied between steps.
@@ -61,6 +62,9 @@ class SimulationRunner {
   void post(const Jog& jog);
   /// Queues a change of the assistant (Session::set_assistant: the session restarts).
   void post_assistant(const std::string& method);
+  /// Queues the start of a recording into `path` (Session::start_recording; a failure goes to
+  /// the session's log).
+  void post_record(const std::string& path);
   /// Takes the newest published state if there is one; returns true when it changed. UI only.
   bool update() { return buffer_.update(); }
   /// The newest published state taken by update(). UI only.
@@ -79,6 +83,7 @@ class SimulationRunner {
     RunnerCommand command = RunnerCommand::Start;
     std::optional<Jog> jog;  // set: a move instead of `command`
     std::optional<std::string> assistant;  // set: an assistant change instead of `command`
+    std::optional<std::string> record;     // set: start recording into this file instead
   };
   std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};

@@ -428,11 +428,7 @@ void plot(ImDrawList* draw, ImVec2 p0, ImVec2 p1, const std::vector<Series>& ser
   }
 }
 
-void forces_panel(const UiFrame& f) {
-  if (!ImGui::Begin("Forces")) {
-    ImGui::End();
-    return;
-  }
+void forces_contents(const UiFrame& f) {
   const SessionStatus& status = *f.status;
   const sim::Snapshot& s = *f.snapshot;
   const Eigen::Vector3d& fb = s.base_force;
@@ -472,6 +468,68 @@ void forces_panel(const UiFrame& f) {
   p = ImGui::GetCursorScreenPos();
   plot(draw, p, ImVec2(p.x + w, p.y + h), {axial_d, lateral_d}, marks_d, d_max, "mm", "N");
   ImGui::Dummy(ImVec2(w, h));
+}
+
+// The simulated sensors (issue 6 item 5) and the device loop.
+void devices_contents(const UiFrame& f) {
+  const DevicesView& d = f.status->devices;
+  const float wv = 150.0f;
+  if (ImGui::BeginTable("devices", 2, ImGuiTableFlags_SizingFixedFit)) {
+    ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, wv);
+    ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
+    row("EM tracker", "%.0f Hz, noise %.2f mm RMS", d.em_rate, units::to_mm(d.em_noise_rms));
+    if (d.em_last_time >= 0.0) {
+      row("  frames", "%lld (tip missing in %lld)", static_cast<long long>(d.em_frames),
+          static_cast<long long>(d.em_tip_missing));
+      row("  last frame", "%.0f ms ago", 1e3 * std::max(0.0, f.status->time - d.em_last_time));
+      row("  tip sensor", "%s", d.em_tip_status.c_str());
+      std::string refs;
+      for (const std::string& r : d.em_references) refs += (refs.empty() ? "" : ", ") + r;
+      row("  references", "%s", refs.empty() ? "none" : refs.c_str());
+    } else {
+      row_missing("  frames", "none yet");
+    }
+    row("force sensor", "%.0f Hz, %llu readings", d.ft_rate,
+        static_cast<unsigned long long>(d.ft_samples));
+    if (d.has_ft) {
+      const Eigen::Vector3d& F = d.ft.force;
+      row("  force", "%.2f N (%.2f, %.2f, %.2f)", F.norm(), F.x(), F.y(), F.z());
+      row("  bias now", "%.3f N", d.ft_bias.norm());
+      row("  saturated", "%llu readings", static_cast<unsigned long long>(d.ft_saturated));
+    } else {
+      row_missing("  force", "no reading yet");
+    }
+    const TeleopView& t = f.status->teleop;
+    if (t.enabled) {
+      row("device ticks", "%lld (lock-step, %s)", static_cast<long long>(t.ticks),
+          t.robot.c_str());
+      row("  commands", "%llu applied, %llu clamped", static_cast<unsigned long long>(t.commands_applied),
+          static_cast<unsigned long long>(t.clamped_commands));
+      row("  watchdog trips", "%llu", static_cast<unsigned long long>(t.watchdog_trips));
+    }
+    ImGui::EndTable();
+  }
+  ImGui::TextDisabled("The GUI runs the device ticks in lock-step with the");
+  ImGui::TextDisabled("simulation; the real-time 1 kHz loop's period is");
+  ImGui::TextDisabled("measured by acus_teleop_bench (README, Performance).");
+}
+
+void forces_panel(const UiFrame& f) {
+  if (!ImGui::Begin("Forces")) {
+    ImGui::End();
+    return;
+  }
+  if (ImGui::BeginTabBar("right tabs")) {
+    if (ImGui::BeginTabItem("Forces")) {
+      forces_contents(f);
+      ImGui::EndTabItem();
+    }
+    if (ImGui::BeginTabItem("Devices")) {
+      devices_contents(f);
+      ImGui::EndTabItem();
+    }
+    ImGui::EndTabBar();
+  }
   ImGui::End();
 }
 
@@ -611,6 +669,16 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
     if (!can) ImGui::BeginDisabled();
     if (ImGui::Button("apply suggestion (Enter)")) r.apply_suggestion = true;
     if (!can) ImGui::EndDisabled();
+  }
+  if (tv.enabled) {
+    // recording of the teleoperated session (issue 6 item 6; `acus replay FILE` plays it)
+    if (tv.recording.empty()) {
+      if (ImGui::SmallButton("record")) r.record = true;
+    } else {
+      if (ImGui::SmallButton("stop recording")) r.record = false;
+      ImGui::SameLine();
+      ImGui::TextDisabled("%s", tv.recording.c_str());
+    }
   }
   if (tv.enabled && f.status->mode == DriveMode::Teleop && tv.operator_kind == "virtual") {
     bool pedal = tv.pedal;

@@ -80,6 +80,7 @@ struct ControlRequests {
   std::optional<DriveMode> mode;               // a drive mode was picked
   std::optional<std::string> assistant;        // another assistant method was picked
   bool apply_suggestion = false;               // "apply" clicked (assisted mode)
+  std::optional<bool> record;                  // "record" (true) or "stop recording" clicked
   std::optional<bool> pedal;                   // the virtual master's pedal was set
   std::optional<render::CameraPreset> preset;  // a camera preset was picked
 };

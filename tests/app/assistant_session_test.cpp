@@ -240,5 +240,25 @@ TEST(Execution, AssistedModeAppliesOneSuggestionOnRequest) {
   EXPECT_EQ(session->status().mode, DriveMode::Assisted);
 }
 
+TEST(DevicesView, CountsTheTrackerFramesAndTheForceReadings) {
+  std::string error;
+  auto session = Session::create(small(""), &error);
+  ASSERT_TRUE(session) << error;
+  session->run_until(0.5);
+  const DevicesView& d = session->status().devices;
+  // 40 Hz from t = 0: frames at 0, 25, ..., 500 ms; the 1 kHz force sensor once per 10 ms step
+  // at least (it reads the newest instant)
+  EXPECT_DOUBLE_EQ(d.em_rate, 40.0);
+  EXPECT_EQ(d.em_frames, 21);
+  EXPECT_EQ(d.em_tip_missing, 0);
+  EXPECT_EQ(d.em_tip_status, "OK");
+  EXPECT_EQ(d.em_references.size(), 3u);
+  for (const std::string& r : d.em_references) EXPECT_EQ(r, "OK");
+  EXPECT_NEAR(d.em_noise_rms, 0.3e-3, 1e-12);
+  EXPECT_GT(d.ft_samples, 0u);
+  ASSERT_TRUE(d.has_ft);
+  EXPECT_NEAR(d.ft.world_time, session->snapshot().time, 1e-12);
+}
+
 }  // namespace
 }  // namespace acus::app

@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <thread>
 
+#include "app/recording.h"
 #include "app/scenario.h"
 
 namespace acus::app {
@@ -116,6 +118,41 @@ TEST(SimulationRunner, RealTimePacingNeverRunsAheadOfTheClock) {
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   // an upper bound only (a loaded machine may fall behind, never ahead): one step of slack
   EXPECT_LE(runner.latest().snapshot.time, wall + 0.011);
+}
+
+// Recording from the GUI (issue 6 item 6): the Controls' record / stop reach the session
+// through the queue, and the file is a complete recording.
+TEST(SimulationRunner, RecordsATeleoperatedSessionBetweenStartAndStop) {
+  const ScenarioLoad load =
+      load_scenario(std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/teleop-training.toml");
+  ASSERT_TRUE(load.ok()) << load.error;
+  std::string error;
+  auto session = Session::create(*load.scenario, &error);
+  ASSERT_TRUE(session) << error;
+  const std::string path = ::testing::TempDir() + "runner_record.acrec";
+  {
+    SimulationRunner runner(*session, false, Pacing::AsFastAsPossible);
+    runner.post_record(path);
+    ASSERT_TRUE(wait_for(runner, [&](const Published& p) { return p.status.teleop.recording == path; }));
+    runner.post(RunnerCommand::Start);
+    ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.status.step >= 20; }));
+    runner.post(RunnerCommand::Pause);
+    runner.post(RunnerCommand::StopRecording);
+    ASSERT_TRUE(wait_for(runner, [](const Published& p) {
+      return !p.running && p.status.teleop.recording.empty();
+    }));
+  }
+  const RecordingLoad rec = read_recording(path);
+  ASSERT_TRUE(rec.ok()) << rec.error;
+  EXPECT_GE(rec.recording->steps.size(), 20u);
+  EXPECT_EQ(rec.recording->ticks.size(), 10 * rec.recording->steps.size());  // 1 kHz, 10 ms steps
+  std::remove(path.c_str());
+  // a file that cannot be created: the session logs why, nothing else happens
+  SimulationRunner runner(*session, false, Pacing::AsFastAsPossible);
+  runner.post_record("/nonexistent-dir/x.acrec");
+  EXPECT_TRUE(wait_for(runner, [](const Published& p) {
+    return !p.status.log.empty() && p.status.log.back().rfind("error: ", 0) == 0;
+  }));
 }
 
 }  // namespace
