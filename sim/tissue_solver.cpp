@@ -91,7 +91,108 @@ class SupernodalSolve {
     for (int k = 0; k < nsuper; ++k) maxrows = std::max(maxrows, pi[k + 1] - pi[k]);
     tmp.resize(maxrows);
     n = static_cast<int>(f->n);
+    // the supernodal elimination tree (for the sparse forward solves of solve_columns): the
+    // parent of supernode k is the supernode of its first row below its own columns; the
+    // inverse permutation maps a row of b to its row of P b
+    iperm.resize(n);
+    for (int i = 0; i < n; ++i) iperm[perm[i]] = i;
+    col_super.resize(n);
+    for (int k = 0; k < nsuper; ++k) {
+      for (int j = super[k]; j < super[k + 1]; ++j) col_super[j] = k;
+    }
+    sparent.assign(nsuper, -1);
+    for (int k = 0; k < nsuper; ++k) {
+      const int nscol = super[k + 1] - super[k];
+      if (pi[k + 1] - pi[k] > nscol) sparent[k] = col_super[s[pi[k] + nscol]];
+    }
+    mark.assign(nsuper, 0);
   }
+
+  // Solves A X = B for the nc columns of B (n x nc, column-major) into X, each factor column
+  // applied to all of them while it is in cache. With P A Pᵀ = L Lᵀ, X = Pᵀ L⁻ᵀ (L⁻¹ P B): the forward solve
+  // L Z = P B only visits the supernodes on the elimination-tree paths from B's non-zero rows
+  // to the root, the only ones where Z is not zero (Gilbert's reach of a sparse right-hand
+  // side, what cholmod_solve2 does with a sparse Bset); the backward solve is dense. `rows`
+  // lists B's non-zero rows (any order); the other rows of B must be zero. Returns the number
+  // of supernodes the forward solve visited.
+  int solve_columns(const double* b, double* x, int nc, const std::vector<int>& rows) {
+    const size_t nn = static_cast<size_t>(n);
+    ycols.assign(nn * nc, 0.0);
+    double* yy = ycols.data();
+    for (int c = 0; c < nc; ++c) {
+      for (int r : rows) yy[nn * c + iperm[r]] = b[nn * c + r];
+    }
+    // the reach: every supernode on the path from a non-zero row to the root
+    reach.clear();
+    ++mark_stamp;
+    for (int r : rows) {
+      for (int k = col_super[iperm[r]]; k >= 0 && mark[k] != mark_stamp; k = sparent[k]) {
+        mark[k] = mark_stamp;
+        reach.push_back(k);
+      }
+    }
+    // children before parents (a supernode's parent has a larger index)
+    std::sort(reach.begin(), reach.end());
+    const int maxrows = static_cast<int>(tmp.size());
+    wcols.resize(static_cast<size_t>(maxrows) * nc);
+    double* w = wcols.data();
+    for (int k : reach) {
+      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
+      const T* lk = lx.data() + px[k];
+      const int* srows = s.data() + psi;
+      for (int c = 0; c < nc; ++c) {
+        double* wc = w + static_cast<size_t>(maxrows) * c;
+        std::copy(yy + nn * c + k1, yy + nn * c + k1 + nscol, wc);
+        std::fill(wc + nscol, wc + ld, 0.0);
+      }
+      for (int j = 0; j < nscol; ++j) {
+        const T* col = lk + static_cast<size_t>(j) * ld;
+        const double d = static_cast<double>(col[j]);
+        for (int c = 0; c < nc; ++c) {
+          double* wc = w + static_cast<size_t>(maxrows) * c;
+          const double wj = wc[j] / d;
+          wc[j] = wj;
+          if (wj != 0.0) kernels.axpy(col + j + 1, -wj, wc + j + 1, ld - j - 1);
+        }
+      }
+      for (int c = 0; c < nc; ++c) {
+        const double* wc = w + static_cast<size_t>(maxrows) * c;
+        double* yc = yy + nn * c;
+        std::copy(wc, wc + nscol, yc + k1);
+        for (int i = nscol; i < ld; ++i) yc[srows[i]] += wc[i];
+      }
+    }
+    // Lᵀ W = Z, dense, every column per factor column while it is in cache
+    for (int k = nsuper - 1; k >= 0; --k) {
+      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
+      const T* lk = lx.data() + px[k];
+      const int* srows = s.data() + psi;
+      for (int c = 0; c < nc; ++c) {
+        double* wc = w + static_cast<size_t>(maxrows) * c;
+        const double* yc = yy + nn * c;
+        std::copy(yc + k1, yc + k1 + nscol, wc);
+        for (int i = nscol; i < ld; ++i) wc[i] = yc[srows[i]];
+      }
+      for (int j = nscol - 1; j >= 0; --j) {
+        const T* col = lk + static_cast<size_t>(j) * ld;
+        const double d = static_cast<double>(col[j]);
+        for (int c = 0; c < nc; ++c) {
+          double* wc = w + static_cast<size_t>(maxrows) * c;
+          wc[j] = (wc[j] - kernels.dot(col + j + 1, wc + j + 1, ld - j - 1)) / d;
+        }
+      }
+      for (int c = 0; c < nc; ++c) {
+        const double* wc = w + static_cast<size_t>(maxrows) * c;
+        std::copy(wc, wc + nscol, yy + nn * c + k1);
+      }
+    }
+    for (int c = 0; c < nc; ++c) {
+      for (int i = 0; i < n; ++i) x[nn * c + perm[i]] = yy[nn * c + i];
+    }
+    return static_cast<int>(reach.size());
+  }
+
+  int supernodes() const { return nsuper; }
 
   void solve(const double* b, double* out) {
     double* yy = y.data();
@@ -269,6 +370,10 @@ class SupernodalSolve {
   std::vector<int> super, pi, px, s, perm;
   std::vector<T> lx;
   std::vector<double> y, tmp;
+  // solve_columns: inverse permutation, supernode of each column, supernodal etree, scratch
+  std::vector<int> iperm, col_super, sparent, mark, reach;
+  int mark_stamp = 0;
+  std::vector<double> ycols, wcols;
 };
 
 // CHOLMOD supernodal LLᵀ through Eigen, plus a symbolic analysis from a given fill-reducing
@@ -727,6 +832,8 @@ struct TissueSolver::Impl {
 
   // scratch
   Eigen::VectorXd rhs, sol, r, z, p, q, fext, pf, qf, wtmp;
+  Eigen::MatrixXd column_in, column_out; // factor_solve_columns: right-hand sides, solutions
+  std::vector<int> column_rows;          // and their non-zero rows
 
   Impl(const Model& m, const TissueSolverSettings& s) : model(m), settings(s) {}
 
@@ -1697,6 +1804,21 @@ int TissueSolver::node_dof(int node) const {
 bool TissueSolver::factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b) {
   Impl& m = *impl_;
   if (!m.factor || b.rows() != m.n_free) return false;
+  if (m.factor->single_ready && b.cols() > 0) {
+    // all columns at once through the single-precision copy, the forward solve only where
+    // L⁻¹ P b is not zero (a constraint point's columns touch a few nodes)
+    std::vector<int>& rows = m.column_rows;
+    rows.clear();
+    for (Eigen::Index i = 0; i < b.rows(); ++i) {
+      if ((b.row(i).array() != 0.0).any()) rows.push_back(static_cast<int>(i));
+    }
+    m.column_in = b;
+    m.column_out.resize(b.rows(), b.cols());
+    m.factor->single.solve_columns(m.column_in.data(), m.column_out.data(),
+                                   static_cast<int>(b.cols()), rows);
+    b = m.column_out;
+    return true;
+  }
   Eigen::VectorXd in(m.n_free), out(m.n_free);
   for (Eigen::Index j = 0; j < b.cols(); ++j) {
     in = b.col(j);

@@ -27,3 +27,8 @@ add_executable(acus_teleop_bench teleop_bench.cpp)
 target_link_libraries(acus_teleop_bench PRIVATE acus_devices acus_app_core benchmark::benchmark
                       benchmark::benchmark_main)
 target_compile_definitions(acus_teleop_bench PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Per-step trace of the needle–tissue step (issue 4 item 6) after the scenario's warm-up, for
+# profiling (callgrind): build/tests/bench/acus_needle_profile SCENARIO --help
+add_executable(acus_needle_profile needle_profile.cpp)
+target_link_libraries(acus_needle_profile PRIVATE acus_sim acus_app_core)

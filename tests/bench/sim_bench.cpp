@@ -169,3 +169,60 @@ void BM_TissueSystemProduct(benchmark::State& state) {
 BENCHMARK(BM_TissueSystemProduct)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// The CC stage's tissue columns of one constraint point (issue 4 item 2): A_F⁻¹ N_p for a point
+// spread over the 4 nodes of an element near the top surface (3 columns, x y z), through the
+// factor's single-precision copy at the bench-tissue size. Arg 1: the 3 columns at once, the
+// forward solve restricted to the elimination-tree reach of the 12 non-zero rows (what
+// TissueSolver::factor_solve_columns does). Arg 0, for comparison: 3 dense columns one at a
+// time, i.e. 3 full forward + backward solves, the cost of the solves before the blocked,
+// sparse one (the same kernels over the whole tree).
+
+namespace {
+
+void BM_CompliancePointColumns(benchmark::State& state) {
+  const acus::sim::Model m = bench_tissue_model();
+  acus::sim::TissueSolver solver(m, {});  // async: the dynamic matrix factorised at equilibrium
+  acus::sim::State s = acus::sim::make_rest_state(m, acus::Pose::Identity());
+  solver.static_solve(s);
+  const int nf = solver.free_dofs();
+  // the element with the highest centroid (the needle enters from the top)
+  size_t top = 0;
+  double zmax = -1e300;
+  for (size_t e = 0; e < m.mesh.tets.size(); ++e) {
+    double z = 0.0;
+    for (int k = 0; k < 4; ++k) z += 0.25 * m.mesh.nodes(2, m.mesh.tets[e][k]);
+    if (z > zmax) {
+      zmax = z;
+      top = e;
+    }
+  }
+  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(nf, 3);
+  for (int k = 0; k < 4; ++k) {
+    const int d = solver.node_dof(m.mesh.tets[top][k]);
+    if (d < 0) continue;
+    for (int c = 0; c < 3; ++c) b(d + c, c) = 0.25;
+  }
+  const bool blocked = state.range(0) != 0;
+  Eigen::MatrixXd x(nf, 3);
+  Eigen::MatrixXd one(nf, 1);
+  const Eigen::VectorXd dense = Eigen::VectorXd::Random(nf);
+  for (auto _ : state) {
+    if (blocked) {
+      x = b;
+      solver.factor_solve_columns(x);
+    } else {
+      for (int c = 0; c < 3; ++c) {
+        one.col(0) = dense;
+        solver.factor_solve_columns(one);
+        x.col(c) = one.col(0);
+      }
+    }
+    benchmark::DoNotOptimize(x.data());
+  }
+  state.SetLabel(blocked ? "3 columns at once, sparse forward" : "3 dense columns, one by one");
+}
+BENCHMARK(BM_CompliancePointColumns)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+}  // namespace

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <vector>
 
 #include "sim/model.h"
 #include "sim/simulation.h"
@@ -285,6 +286,48 @@ TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
   EXPECT_LT((async - direct).cwiseAbs().maxCoeff(), 1e-6 * scale);
   EXPECT_EQ(cg_direct, 0);
   EXPECT_GT(cg_async, 0);  // it did iterate: the factor was stale
+}
+
+// Constraint compliance columns (issue 4, CC stage): factor_solve_columns solves A_F X = B for
+// all of B's columns at once, the forward solve restricted to the elimination-tree reach of B's
+// non-zero rows. Checked against the system's own product: at the equilibrium the factor was
+// made at, A X must give back B (to the single-precision copy's ~1e-7), for a point load on a
+// few nodes, a load on one node, and a dense column (whose reach is the whole tree).
+TEST(TissueSolverFastPath, CompliancePointColumnsSolveTheFactorisedSystem) {
+  const Model m = two_layer_block();
+  TissueSolver solver(m, {});  // async: the dynamic matrix is factorised at the equilibrium
+  State s = make_rest_state(m, Pose::Identity());
+  ASSERT_TRUE(solver.static_solve(s).ok);
+  const int nf = solver.free_dofs();
+  // a load spread over three free nodes (x, y, z columns), a single node's z load, and a
+  // dense column
+  std::vector<int> nodes;
+  for (int i = 0; i < static_cast<int>(m.mesh.nodes.cols()) && nodes.size() < 3; i += 7) {
+    if (solver.node_dof(i) >= 0) nodes.push_back(i);
+  }
+  ASSERT_EQ(nodes.size(), 3u);
+  const double w[3] = {0.5, 0.3, 0.2};
+  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(nf, 5);
+  for (int k = 0; k < 3; ++k) {
+    for (int c = 0; c < 3; ++c) b(solver.node_dof(nodes[k]) + c, c) = w[k];
+  }
+  b(solver.node_dof(nodes[1]) + 2, 3) = 1.0;
+  std::srand(5);
+  b.col(4) = Eigen::VectorXd::Random(nf);
+  Eigen::MatrixXd x = b;
+  ASSERT_TRUE(solver.factor_solve_columns(x));
+  const double h = m.solver.time_step;
+  for (int c = 0; c < b.cols(); ++c) {
+    const Eigen::VectorXd ax = solver.system_product(s, h, x.col(c), false);
+    EXPECT_LT((ax - b.col(c)).norm(), 1e-5 * b.col(c).norm()) << "column " << c;
+    EXPECT_GT(x.col(c).norm(), 0.0);
+  }
+  // the same columns one by one give the same answer (the blocked solve mixes nothing)
+  for (int c = 0; c < b.cols(); ++c) {
+    Eigen::MatrixXd one = b.col(c);
+    ASSERT_TRUE(solver.factor_solve_columns(one));
+    EXPECT_LT((one.col(0) - x.col(c)).norm(), 1e-12 * x.col(c).norm()) << "column " << c;
+  }
 }
 
 }  // namespace
