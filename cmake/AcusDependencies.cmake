@@ -72,3 +72,14 @@ find_package(benchmark REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 # zlib: its crc32 is the independent reference for devices/crc32 in the tests.
 find_package(ZLIB REQUIRED)
+
+# GDCM (libgdcm-dev) writes and reads the simulated CT as a DICOM series. Found by hand: its
+# CMake package also imports the command-line tools of libgdcm-tools and warns when they are
+# not installed.
+find_path(ACUS_GDCM_INCLUDE_DIR gdcmImageWriter.h PATH_SUFFIXES gdcm-3.0 REQUIRED)
+add_library(acus::gdcm INTERFACE IMPORTED)
+target_include_directories(acus::gdcm INTERFACE ${ACUS_GDCM_INCLUDE_DIR})
+foreach(_g gdcmMSFF gdcmDSED gdcmIOD gdcmDICT gdcmCommon)
+  find_library(ACUS_GDCM_${_g} ${_g} REQUIRED)
+  target_link_libraries(acus::gdcm INTERFACE ${ACUS_GDCM_${_g}})
+endforeach()

@@ -31,6 +31,9 @@ acus_test(guidance_tests
           guidance/force_events_test.cpp guidance/dorileo_steering_test.cpp
           guidance/moreira_curvature_test.cpp
   LIBS acus_guidance)
+acus_test(imaging_tests  # issue 8: simulated CT, export, segmentation and registration
+  SOURCES devices/ct_scanner_test.cpp devices/ct_export_test.cpp
+  LIBS acus_devices acus::gdcm)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp

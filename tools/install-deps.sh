@@ -11,6 +11,7 @@ libbullet-dev
 libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
 libimgui-dev libglfw3-dev libosmesa6-dev
 libopenigtlink-dev
+libgdcm-dev
 libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
 libgtest-dev libgmock-dev libbenchmark-dev zlib1g-dev
 clang libclang-rt-14-dev
