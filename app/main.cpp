@@ -7,6 +7,7 @@
 #include <string>
 
 #include "app/commands.h"
+#include "app/ct_command.h"
 #include "app/experiment.h"
 #include "app/replay_commands.h"
 #include "app/teleop_commands.h"
@@ -143,6 +144,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Validator(existing_file, "FILE"));
   replay_cmd->add_option("--report", replay.report, "Write a JSON report to this file");
 
+  CtOptions ct;  // issue 8: simulated CT (app/ct_command.h)
+  auto* ct_cmd = cli.add_subcommand("ct", "Scan the scenario with the simulated CT: NRRD or DICOM series");
+  ct_cmd->add_option("scenario", ct.scenario, "Scenario file (TOML)")->required()->check(CLI::Validator(existing_file, "FILE"));
+  ct_cmd->add_option("--out", ct.out, "scan.nrrd, or DIR/ for a DICOM series")->required();
+  ct_cmd->add_option("--seconds", ct.seconds, "Simulated time before the scan [s]")->check(CLI::Range(0.0, 3600.0));
+  ct_cmd->add_option("--voxel-mm", ct.voxel_mm, "Voxel edge [mm] (default: the scenario's, 0.46)");
+
   try {
     cli.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -167,6 +175,7 @@ int main(int argc, char** argv) {
   if (*shot_cmd) return cmd_screenshot(shot);
   if (*bench_cmd) return cmd_bench(bench);
   if (*mesh_cmd) return cmd_mesh(mesh);
+  if (*ct_cmd) return cmd_ct(ct);
   if (*master_cmd) return cmd_master(master);
   if (*slave_cmd) return cmd_slave(slave);
   if (*replay_cmd) return cmd_replay(replay);

@@ -634,7 +634,7 @@ void read_generator(const Reader& t, const Eigen::Vector3d& size_mm, sim::BoxPha
 void read_layer(const Reader& t, sim::Material& m, double& thickness_mm, bool need_thickness) {
   t.allow_only({"name", "thickness_mm", "young_modulus_kpa", "poisson_ratio", "density_kg_m3",
                 "rayleigh_mass", "rayleigh_stiffness", "puncture_force_n", "cutting_force_n",
-                "friction_n_per_mm", "rigid"});
+                "friction_n_per_mm", "rigid", "hu"});
   t.get_string("name", m.name, true, Need::Required);
   t.get_number("thickness_mm", thickness_mm, 1.0, Range::above(0),
                need_thickness ? Need::Required : Need::Optional);
@@ -750,6 +750,9 @@ void read_phantom(const Reader& t, Scenario& s) {
       return;
     }
     read_layer(layers[i], m.layers[i], thickness_mm, !from_file);
+    s.ct.layer_hu.resize(layers.size());  // the layer's CT number (devices/ct_scanner.h)
+    s.ct.layer_hu[i] = devices::default_layer_hu(m.layers[i]);
+    layers[i].get_number("hu", s.ct.layer_hu[i], 1.0, Range::at_least(-1000).at_most(30000));
     if (t.checker().failed()) return;
     for (std::size_t j = 0; j < i; ++j) {
       if (m.layers[j].name == m.layers[i].name) {
@@ -917,6 +920,50 @@ void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
   t.get_number("direction_noise_deg", em.direction_noise, units::kDeg, Range::at_least(0).at_most(90));
   t.get_number("dropout_probability", em.dropout_probability, 1.0, Range::at_least(0).at_most(1));
   t.get_integer("seed", em.seed, Range::at_least(0));
+}
+
+// [devices.ct]: the simulated CT scanner (devices/ct_scanner.h; assets/scenarios/README.md).
+void read_ct(const Reader& t, devices::CtScannerParams& ct, const std::vector<Pose>& references) {
+  t.allow_only({"voxel_mm", "roi_min_mm", "roi_max_mm", "margin_mm", "frame_origin_mm",
+                "frame_rpy_deg", "air_hu", "needle_hu", "marker_hu", "holder_hu",
+                "marker_diameter_mm", "markers_mm", "supersampling", "psf_mm", "noise_hu", "seed"});
+  t.get_number("voxel_mm", ct.voxel_size, units::kMm, Range::at_least(0.05).at_most(10));
+  Eigen::Vector3d v;
+  if (t.get_vector<3>("roi_min_mm", v, units::kMm, Range::any())) ct.roi_min = v;
+  if (t.get_vector<3>("roi_max_mm", v, units::kMm, Range::any())) ct.roi_max = v;
+  if (!t.checker().failed() && ct.roi_min && ct.roi_max &&
+      !(ct.roi_min->array() < ct.roi_max->array()).all()) {
+    t.fail("roi_max_mm", "must be > roi_min_mm in every coordinate");
+  }
+  t.get_number("margin_mm", ct.margin, units::kMm, Range::at_least(0).at_most(500));
+  if (t.get_vector<3>("frame_origin_mm", v, units::kMm, Range::any())) ct.frame.translation() = v;
+  if (t.get_vector<3>("frame_rpy_deg", v, units::kDeg, Range::at_least(-360).at_most(360))) {
+    ct.frame.linear() = (Eigen::AngleAxisd(v.z(), Eigen::Vector3d::UnitZ()) *
+                         Eigen::AngleAxisd(v.y(), Eigen::Vector3d::UnitY()) *
+                         Eigen::AngleAxisd(v.x(), Eigen::Vector3d::UnitX()))
+                            .toRotationMatrix();
+  }
+  const Range hu = Range::at_least(-1000).at_most(30000);
+  t.get_number("air_hu", ct.air_hu, 1.0, hu);
+  t.get_number("needle_hu", ct.needle_hu, 1.0, hu);
+  t.get_number("marker_hu", ct.marker_hu, 1.0, hu);
+  t.get_number("holder_hu", ct.holder_hu, 1.0, hu);
+  t.get_number("marker_diameter_mm", ct.marker_diameter, units::kMm, Range::above(0).at_most(20));
+  std::vector<Eigen::Vector3d> layout;
+  if (const auto it = t.item("markers_mm", Need::Optional)) {
+    if (const auto items = t.checker().array(*it, "an array of [x, y, z] points", 3, 100)) {
+      for (const Item& e : *items) {
+        const auto p = t.checker().vector<3>(e, units::kMm, Range::any());
+        if (!p) return;
+        layout.push_back(*p);
+      }
+    }
+  }
+  ct.holders = devices::marker_holders(references, layout);
+  t.get_integer("supersampling", ct.supersampling, Range::at_least(1).at_most(16));
+  t.get_number("psf_mm", ct.psf_sigma, units::kMm, Range::at_least(0).at_most(10));
+  t.get_number("noise_hu", ct.noise_sigma, 1.0, Range::at_least(0).at_most(10000));
+  t.get_integer("seed", ct.seed, Range::at_least(0));
 }
 
 void read_force_sensor(const Reader& t, devices::ForceSensorParams& fs) {
@@ -1124,10 +1171,13 @@ void read_scenario(const Reader& root, Scenario& s) {
   if (const auto t = root.table("dorileo")) read_dorileo(*t, s, s.dorileo.emplace());
   if (const auto t = root.table("moreira")) read_moreira(*t, s.moreira);
   if (const auto devices = root.table("devices")) {
-    devices->allow_only({"em_tracker", "force_sensor"});
+    devices->allow_only({"em_tracker", "force_sensor", "ct"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);
     if (const auto t = devices->table("force_sensor")) read_force_sensor(*t, s.force_sensor);
+    if (const auto t = devices->table("ct")) read_ct(*t, s.ct, s.em_tracker.references);
   }
+  if (s.ct.holders.empty()) s.ct.holders = devices::marker_holders(s.em_tracker.references);
+  s.ct.needle_bevel_angle = s.model.needle.bevel_angle;  // the CT images the scenario's needle
   const std::optional<Reader> teleop = root.table("teleop");
   if (teleop) read_teleop(*teleop, s.teleop);
   check_device_rate(teleop, s, root.checker());

@@ -9,6 +9,7 @@
 #include <string_view>
 #include <vector>
 
+#include "devices/ct_scanner.h"
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
 #include "devices/haptic_master.h"
@@ -93,6 +94,7 @@ struct Scenario {
   std::vector<Target> targets;
   devices::EmTrackerParams em_tracker;
   devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
+  devices::CtScannerParams ct;      // [devices.ct] and each layer's `hu` (issue 8)
   TeleopParams teleop;              // [teleop]
   std::string text;                 // the file's text (recordings carry it)
   std::optional<DorileoProtocol> dorileo;  // [dorileo], seed 001's protocol (optional)

@@ -41,14 +41,23 @@ double segment_distance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
 }
 
 // The needle as a union of cylinders of radius r along the polyline, round (ball) joints
-// between segments and at the base, and a flat end at the tip: no material beyond the tip.
+// between segments and at the base, no material beyond the tip's plane, and a bevel: within
+// `bevel` (the bevel's axial length D cot(angle)) of the tip plane only the part of the cross
+// section on the bevel's side survives, from the full disc at the heel to the point at the
+// tip, which lies on the wall on side `side` (the tip plane holds the simulation's tip point).
 struct NeedleShape {
   std::vector<Eigen::Vector3d> pts;  // polyline in F_c, base first [m]
   double r = 0.0;                    // outer radius [m]
+  double bevel = 0.0;                // axial length of the bevel [m] (0: a flat end)
+  Eigen::Vector3d tangent = Eigen::Vector3d::UnitZ();  // tip direction (unit)
+  Eigen::Vector3d side = Eigen::Vector3d::UnitX();     // towards the bevel's point, ⊥ tangent
 
   // Distance-like test: true when p is inside.
   bool inside(const Eigen::Vector3d& p) const {
     const size_t n = pts.size();
+    const double s = (pts.back() - p).dot(tangent);  // distance behind the tip plane
+    if (s < 0.0) return false;
+    if (s < bevel && (p - pts.back()).dot(side) < r * (1.0 - 2.0 * s / bevel)) return false;
     for (size_t s = 0; s + 1 < n; ++s) {
       double t = 0.0;
       const double d = segment_distance(p, pts[s], pts[s + 1], &t);
@@ -371,6 +380,15 @@ CtScan CtScanner::scan(const sim::Snapshot& world, const CtProgress& progress) c
   report(0.6, "needle");
   NeedleShape needle{truth.needle, world.needle_radius};
   if (needle.pts.size() >= 2 && needle.r > 0.0) {
+    needle.tangent = (needle.pts.back() - needle.pts[needle.pts.size() - 2]).normalized();
+    // the bevel's point: the base frame's +x (the tip frame's, for a needle that bends little),
+    // made perpendicular to the tip tangent
+    const Eigen::Vector3d x = to_ct.linear() * world.needle_base.linear().col(0);
+    needle.side = (x - x.dot(needle.tangent) * needle.tangent).normalized();
+    if (!needle.side.allFinite()) needle.side = needle.tangent.unitOrthogonal();
+    if (p.needle_bevel_angle < 0.5 * 3.14159265358979323846) {
+      needle.bevel = 2.0 * needle.r / std::tan(p.needle_bevel_angle);
+    }
     std::vector<uint8_t> seen(img.size(), 0);
     for (size_t s = 0; s + 1 < needle.pts.size(); ++s) {
       const Eigen::Vector3d a = needle.pts[s], b = needle.pts[s + 1];
@@ -389,9 +407,8 @@ CtScan CtScanner::scan(const sim::Snapshot& world, const CtProgress& progress) c
             bool beyond = false;
             const double d = needle.axis_distance(c, &beyond);
             if (d <= needle.r - half_diag && !beyond) {
-              // fully inside unless the flat tip cuts the voxel
-              const Eigen::Vector3d axis = (needle.pts.back() - needle.pts[needle.pts.size() - 2]).normalized();
-              if ((needle.pts.back() - c).dot(axis) >= half_diag) {
+              // fully inside unless the tip or the bevel cuts the voxel
+              if ((needle.pts.back() - c).dot(needle.tangent) >= needle.bevel + half_diag) {
                 img[idx] = static_cast<float>(p.needle_hu);
                 ++result.needle_voxels;
                 continue;

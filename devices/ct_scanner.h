@@ -81,6 +81,8 @@ struct CtScannerParams {
                                         // (scenarios: default_layer_hu or the layer's `hu`)
   double air_hu = -1000.0;              // [HU]
   double needle_hu = 12000.0;           // stainless steel, extended CT scale [HU]
+  double needle_bevel_angle = 0.5236;   // bevel angle of the needle's tip [rad] (30°; the
+                                        // scenario's needle); >= 90°: a flat end
   double marker_hu = 20000.0;           // copper (denser than steel: the brightest object) [HU]
   double holder_hu = 150.0;             // printed plastic (PLA) [HU]
   double marker_diameter = 3e-3;        // copper spheres [m] (seed 003)

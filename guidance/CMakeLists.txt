@@ -5,5 +5,8 @@ add_library(acus_guidance
   force_events.cpp
   dorileo_steering.cpp
   moreira_curvature.cpp
+  ct_segmentation.cpp
+  ct_registration.cpp
+  ct_needle.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)

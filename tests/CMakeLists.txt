@@ -33,7 +33,9 @@ acus_test(guidance_tests
   LIBS acus_guidance)
 acus_test(imaging_tests  # issue 8: simulated CT, export, segmentation and registration
   SOURCES devices/ct_scanner_test.cpp devices/ct_export_test.cpp
-  LIBS acus_devices acus::gdcm)
+          guidance/ct_registration_test.cpp guidance/ct_needle_test.cpp app/ct_command_test.cpp
+  LIBS acus_app_core acus::gdcm)
+add_dependencies(imaging_tests acus)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp

@@ -141,6 +141,7 @@ TEST(CtScanner, MarkerIntensityIntegratesToTheSphereVolumeAndCentresOnTheTruth) 
 
 TEST(CtScanner, NeedleCrossSectionIsItsAreaAndNothingLiesBeyondTheTip) {
   CtScannerParams p = ideal_params();
+  p.needle_bevel_angle = 3.14159265358979323846 / 2;  // a flat end
   p.supersampling = 8;
   sim::Snapshot s = phantom_snapshot();
   // a straight needle along -z through (0.1, -0.2) mm, tip at z = -6.03 mm
@@ -176,6 +177,41 @@ TEST(CtScanner, NeedleCrossSectionIsItsAreaAndNothingLiesBeyondTheTip) {
     }
   }
   EXPECT_GT(scan.needle_voxels, 0);
+}
+
+// A 30° bevel: the plane through the point (on the wall) and the heel 2r cot(30°) = 2.2 mm
+// behind it halves the cylinder over that length, so the needle's volume in the region is
+// pi r^2 (L - 2.2 mm / 2); the slices inside the bevel are covered less than the shaft's.
+TEST(CtScanner, BevelRemovesHalfACylinderOfItsLength) {
+  CtScannerParams p = ideal_params();
+  p.supersampling = 8;
+  sim::Snapshot s = phantom_snapshot();
+  const Eigen::Vector3d tip(0.1 * kMm, -0.2 * kMm, -6.03 * kMm);
+  s.needle = {Eigen::Vector3f(0.1e-3f, -0.2e-3f, 0.03f), tip.cast<float>()};
+  s.needle_tip = tip;
+  s.needle_radius = 0.635e-3f;
+  const double r = 0.635e-3, bevel = 2 * r / std::tan(30.0 * kPi / 180.0);
+  double volume[2] = {0.0, 0.0};
+  for (int flat = 0; flat < 2; ++flat) {
+    p.needle_bevel_angle = flat ? kPi / 2 : 30.0 * kPi / 180.0;
+    const CtScan scan = CtScanner(p).scan(s);
+    ASSERT_TRUE(scan.volume);
+    const CtVolume& v = *scan.volume;
+    const auto cz = centres(v, 2);
+    for (int k = 0; k < v.dims.z(); ++k) {
+      const double background = cz[k] > 0 ? -1000 : cz[k] > -5 * kMm ? 40 : cz[k] > -10 * kMm ? 80 : -1000;
+      for (int j = 0; j < v.dims.y(); ++j)
+        for (int i = 0; i < v.dims.x(); ++i) {
+          if ((v.centre(i, j, k) - tip).head<2>().norm() > 3 * kMm) continue;
+          volume[flat] += (v.at(i, j, k) - background) / (12000.0 - background) * v.spacing.prod();
+        }
+    }
+    // the needle leaves the region of interest through its top face
+    const double length = v.origin.z() + (v.dims.z() - 0.5) * v.spacing.z() - tip.z();
+    const double expected = kPi * r * r * (length - (flat ? 0.0 : 0.5 * bevel));
+    EXPECT_NEAR(volume[flat] / expected, 1.0, 0.01) << (flat ? "flat" : "bevel");
+  }
+  EXPECT_NEAR((volume[1] - volume[0]) / (kPi * r * r * 0.5 * bevel), 1.0, 0.05);
 }
 
 TEST(CtScanner, BlurKeepsTheIntegralAndNoiseHasItsSpreadAndSeed) {
