@@ -166,6 +166,20 @@ IcpResult icp(const std::vector<Eigen::Vector3d>& source, const std::vector<Eige
   return best;
 }
 
+IcpResult register_ct_to_em(const std::vector<Eigen::Vector3d>& ct_markers,
+                            const std::vector<Eigen::Vector3d>& em_markers,
+                            const IcpParams& params) {
+  if (ct_markers.size() != em_markers.size()) {
+    IcpResult r;
+    const bool missing = ct_markers.size() < em_markers.size();
+    r.error = "the CT shows " + std::to_string(ct_markers.size()) + " markers but the holders have " +
+              std::to_string(em_markers.size()) + (missing ? ": markers are missing" : ": extra objects passed the marker filters") +
+              " (check the threshold, the region of interest and the holders)";
+    return r;
+  }
+  return icp(ct_markers, em_markers, Pose::Identity(), params);
+}
+
 std::vector<Eigen::Vector3d> markers_in_reference0(
     const std::vector<Pose>& reference_poses,
     const std::vector<std::vector<Eigen::Vector3d>>& layouts) {

@@ -54,6 +54,14 @@ struct IcpResult {
 IcpResult icp(const std::vector<Eigen::Vector3d>& source, const std::vector<Eigen::Vector3d>& target,
               const Pose& initial = Pose::Identity(), const IcpParams& params = {});
 
+/// CT -> EM registration over the markers (seed 003 Fig. 6): the segmented centres in F_c
+/// (source) against the holders' markers in F_w (target). Refuses, with a message saying how
+/// many of each it got, a scan with markers missing or extra (the counts must match), then runs
+/// icp(); the result's transform is T_w_c.
+IcpResult register_ct_to_em(const std::vector<Eigen::Vector3d>& ct_markers,
+                            const std::vector<Eigen::Vector3d>& em_markers,
+                            const IcpParams& params = {});
+
 /// Marker positions in F_w (EM reference 0's frame) from the measured reference poses (in the
 /// tracker frame) and each holder's marker layout in its reference's frame (seed 003: the
 /// coordinates come from the holders' CAD model): p_w = T_ref0^-1 T_ref_h m.

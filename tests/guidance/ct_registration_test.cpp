@@ -128,12 +128,17 @@ TEST(CtRegistration, SegmentedMarkersLieWithinAVoxelAndIcpRecoversCtToEm) {
   std::vector<std::vector<Eigen::Vector3d>> layouts;
   for (const auto& h : p.holders) layouts.push_back(h.markers);
   const std::vector<Eigen::Vector3d> model = markers_in_reference0(refs, layouts);
-  const IcpResult r = icp(ct, model);
+  const IcpResult r = register_ct_to_em(ct, model);
   ASSERT_TRUE(r.converged) << r.error;
   const Pose expected = refs[0].inverse() * p.frame;
   EXPECT_LT((r.transform.translation() - expected.translation()).norm(), 0.1 * kMm);
   EXPECT_LT(Eigen::AngleAxisd(r.transform.linear().transpose() * expected.linear()).angle(), 2e-3);
   EXPECT_LT(r.rms, 0.1 * kMm);
+  // a marker lost (e.g. outside the region of interest): a message with the counts
+  const IcpResult missing = register_ct_to_em(std::vector<Eigen::Vector3d>(ct.begin() + 1, ct.end()), model);
+  EXPECT_FALSE(missing.converged);
+  EXPECT_NE(missing.error.find("the CT shows 17 markers but the holders have 18: markers are missing"),
+            std::string::npos) << missing.error;
   std::printf("worst marker centre error %.4f mm, ICP RMS %.4f mm\n", worst / kMm, r.rms / kMm);
 }
 
