@@ -84,7 +84,10 @@ TEST(DeviceLoop, TicksWithIncreasingTimesAndCountsItsPeriods) {
   EXPECT_LE(s.period.p50, s.period.p99);
   EXPECT_LE(s.period.p99, s.period.p999);
   EXPECT_LE(s.period.p999, s.period.max + 1e-12);
-  EXPECT_GE(s.period.p50, 1e-3 - 1e-6);  // a tick never starts before its instant
+  // (not p50 >= the period: after a late tick the next one, on time, starts less than a
+  // period later, so under load the median period can be shorter than the period)
+  EXPECT_GT(s.period.p50, 0.0);
+  EXPECT_LE(s.period.p50, s.period.max);
 }
 
 }  // namespace
