@@ -30,6 +30,7 @@ add_library(acus_app_core
   replay_commands.cpp
   experiments/dorileo_steering.cpp
   experiments/moreira_curvature.cpp
+  experiments/cem_planning.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core

@@ -5,5 +5,6 @@ add_library(acus_guidance
   force_events.cpp
   dorileo_steering.cpp
   moreira_curvature.cpp
+  cem_planning.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)

@@ -30,6 +30,7 @@ acus_test(guidance_tests
   SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
           guidance/force_events_test.cpp guidance/dorileo_steering_test.cpp
           guidance/moreira_curvature_test.cpp
+          guidance/cem_planning_test.cpp
   LIBS acus_guidance)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
 acus_test(app_tests
@@ -39,6 +40,7 @@ acus_test(app_tests
           app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
           app/dorileo_experiment_test.cpp
           app/moreira_experiment_test.cpp
+          app/cem_planning_experiment_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
 add_dependencies(app_tests acus)
 
@@ -52,3 +54,7 @@ add_test(NAME experiment.inverse_fe_tracking
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(experiment.inverse_fe_tracking PROPERTIES LABELS slow TIMEOUT 1800
                      PASS_REGULAR_EXPRESSION "\"experiment\": \"inverse-fe-tracking\"")
+add_test(NAME experiment.cem_planning COMMAND acus experiment cem-planning --runs 1 --json
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(experiment.cem_planning PROPERTIES LABELS slow TIMEOUT 1800
+                     PASS_REGULAR_EXPRESSION "\"experiment\": \"cem-planning\"")

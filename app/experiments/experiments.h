@@ -23,4 +23,7 @@ int run_force_events(const ExperimentOptions& o, ExperimentResult& result, std::
 int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result,
                           std::string* error);  // issue 7.2, seed 004
 
+/// issue 7.4, seed 003: CEM planning over a coarse FE model and plan tracking (cem_planning.cpp)
+int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
+
 }  // namespace acus::app::experiments

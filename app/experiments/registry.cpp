@@ -20,6 +20,10 @@ const std::vector<ExperimentInfo>& experiment_registry() {
        "puncture detection from the base force (Kalman velocity, Kelvin-Voigt RLS), friction "
        "estimate and the model simulation's parametrisation; constraint distances 5/10/20 mm",
        10, experiments::run_force_events},
+      {"cem-planning", "003",
+       "cross-entropy planning over a coarse FE model with obstacle costs, EM-feedback plan "
+       "tracking (Table I's 8 targets, obstacle case)",
+       1, experiments::run_cem_planning},
   };
   return list;
 }
