@@ -437,6 +437,14 @@ const CemPlanResult& CemPlanningAssistant::plan() {
 
 void CemPlanningAssistant::set_plan(CemPlanResult result) {
   result_ = std::move(result);
+  // the depth below which no obstacle point lies (plus the margin): the tracker follows the
+  // planned path down to it, then aims at the target
+  clear_depth_ = -std::numeric_limits<double>::infinity();
+  for (const PointObstacle& o : p_.obstacles) {
+    for (const Eigen::Vector3d& q : o.points) {
+      clear_depth_ = std::max(clear_depth_, p_.geometry.depth(q) + p_.settings.obstacle_margin);
+    }
+  }
   planned_ = true;
   cmd_ = DriverCommand{};
   bevel_ = result_.plan.flip.empty() ? 0 : result_.plan.flip[0];
@@ -552,7 +560,22 @@ Assistance CemPlanningAssistant::update(const Measurements& m) {
   if (m.tip_fresh && m.tip->time != last_sample_time_ && !done_) {
     last_sample_time_ = m.tip->time;
     int want = bevel_;
-    if (!overridden_ && std::abs(follow_pred) <= s.band) {
+    if (depth < clear_depth_) {
+      // above an obstacle's deepest point: track the planned path (which goes round it), with
+      // the prediction at the look-ahead depth d + H against the plan's tip there
+      const double r = std::min(s.obstacle_horizon, std::max(0.0, target_depth - depth));
+      const double aim = (plan_tip_at_depth(depth + r) - g.entry).dot(lat);
+      const double follow = (x - ref_lat) + (theta - ref_theta) * r;
+      const auto predict_aim = [&](int bevel) {
+        const double sigma = bevel ? -1.0 : 1.0;
+        return x + theta * r + 0.5 * sigma * kappa * r * r - aim;
+      };
+      if (std::abs(follow) <= s.band) {
+        want = plan_bevel;
+      } else {
+        want = std::abs(predict_aim(0)) <= std::abs(predict_aim(1)) ? 0 : 1;
+      }
+    } else if (!overridden_ && std::abs(follow_pred) <= s.band) {
       want = plan_bevel;
     } else if (overridden_ && std::abs(predict(bevel_)) <= s.band) {
       want = bevel_;
@@ -560,6 +583,27 @@ Assistance CemPlanningAssistant::update(const Measurements& m) {
       // bang-bang: the side whose terminal prediction is nearer the target
       want = std::abs(predict(0)) <= std::abs(predict(1)) ? 0 : 1;
       overridden_ = true;
+    }
+    // the constraint of the predictive step: a side whose arc over the horizon comes within
+    // the margin of an obstacle is not taken when the other side's arc does not
+    if (!p_.obstacles.empty()) {
+      const auto arc_hits = [&](int bevel) {
+        const double sigma = bevel ? -1.0 : 1.0;
+        const double horizon = std::min(remaining, s.obstacle_horizon);
+        const Eigen::Vector3d off = tip - g.entry - lat * x - axis * depth;  // off-plane part
+        for (double r = 0.0; r <= horizon + 1e-12; r += 0.5e-3) {
+          const double xl = x + theta * r + 0.5 * sigma * kappa * r * r;
+          const Eigen::Vector3d q = g.entry + off + axis * (depth + r) + lat * xl;
+          for (const PointObstacle& o : p_.obstacles) {
+            if (o.contains(q) || obstacle_distance(q, o) < s.obstacle_margin) return true;
+          }
+        }
+        return false;
+      };
+      if (arc_hits(want) && !arc_hits(1 - want)) {
+        want = 1 - want;
+        overridden_ = true;
+      }
     }
     const bool may_flip = remaining > s.freeze_depth &&
                           (last_flip_travel_ < 0.0 || travel - last_flip_travel_ >= s.min_flip_travel);

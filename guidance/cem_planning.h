@@ -38,6 +38,12 @@
 // prediction with the plan's bevel stays within `band` of the target the plan's rotation is
 // kept; beyond it the bevel is switched bang-bang to the side whose prediction is nearer the
 // target (at most once per `min_flip_travel` of insertion, none in the last `freeze_depth`).
+// With obstacles, until the tip is below the deepest obstacle point the tracker follows the
+// planned path instead (which goes round them): the same two-option step with the prediction at
+// the look-ahead depth d + H (H = `obstacle_horizon`) against the plan's tip there, the plan's
+// bevel while the deviation predicted there stays within `band`; then it aims at the target.
+// Constraint of the step: a side whose arc over the next H of depth comes within
+// `obstacle_margin` of an obstacle is not taken when the other side's does not.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -171,6 +177,10 @@ struct CemSettings {
   double min_flip_travel = 2e-3;     // insertion between two tracker flips [m]
   double freeze_depth = 2e-3;        // no tracker flip within this of the target depth [m]
   double stale_after = 0.15;         // tip sample age that stops the motion [s]
+  double obstacle_horizon = 8e-3;    // depth over which the tracker checks its arcs against the
+                                     // obstacles [m]
+  double obstacle_margin = 0.4e-3;   // an arc point nearer than this to an obstacle point (or in
+                                     // it) is a collision [m] (needle radius plus a margin)
   double control_period = 0.02;      // assumed period of the first update [s] (later ones use
                                      // the measured time between updates)
 };
@@ -276,6 +286,7 @@ class CemPlanningAssistant final : public Assistant {
   double last_flip_travel_ = -1.0;
   double last_sample_time_ = -1.0;
   double last_update_time_ = -1.0;
+  double clear_depth_ = 0.0;   // below this depth no obstacle remains ahead [m]
   double rotation_target_ = 0.0;
   bool done_ = false;
   CemTrackStep last_;

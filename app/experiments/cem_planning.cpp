@@ -46,9 +46,9 @@ constexpr double kPaperObstacle = 0.63;   // seed 003, section V
 // the obstacle case (seed 003 gives no geometry: "a narrow structure"): a cylinder of radius
 // 0.4 mm across the needle's plane (along y, 10 mm long) where the unsteered needle (bevel at 0°,
 // no guide motion) crosses half the target's depth in the planning model, so that the
-// insertion without steering would hit it; the target is 38 mm deep, 3 mm lateral (near the
-// unsteered path's end: the planner has to leave that path and come back to it)
-const Eigen::Vector3d kObstacleTarget(0.003, 0.0, -0.038);
+// insertion without steering would hit it; the target is 38 mm deep, 1.5 mm lateral (inside the
+// unsteered path's end, so a plan without the obstacle cost heads for it along that path)
+const Eigen::Vector3d kObstacleTarget(0.0015, 0.0, -0.038);
 constexpr double kObstacleRadius = 0.4e-3;
 constexpr double kObstacleLength = 0.010;
 constexpr double kTimeFactor = 2.0;  // planning model's time step / truth's
@@ -325,9 +325,10 @@ int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::
   if (!o.out_dir.empty()) {
     PlotSpec spec;
     spec.title = "cem-planning: planned (model, dashed) and executed (truth) tip paths";
+    spec.title += " (lateral scale stretched)";
     spec.x_label = "lateral x [mm]";
     spec.y_label = "z [mm]";
-    spec.equal_axes = true;
+    spec.equal_axes = false;
     for (size_t i = 0; i < drawn.size(); ++i) {
       PlotSeries planned, executed;
       planned.rgb = executed.rgb = plot_colour(static_cast<int>(i));
@@ -372,6 +373,30 @@ int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::
       return kExitFailure;
     }
     result.plots.push_back(path);
+    // the obstacle case alone
+    PlotSpec zoom;
+    zoom.title = "cem-planning: obstacle case, planned (dashed) and executed tip paths";
+    zoom.x_label = "lateral x [mm]";
+    zoom.y_label = "z [mm]";
+    for (size_t i = 0; i < drawn.size(); ++i) {
+      if (drawn[i].label.rfind("obstacle", 0) != 0) continue;
+      zoom.series.push_back(spec.series[2 * i]);
+      zoom.series.push_back(spec.series[2 * i + 1]);
+    }
+    PlotSeries t;
+    t.label = "target";
+    t.style = PlotSeries::Style::Points;
+    t.rgb = {0, 0, 0};
+    t.x = {kObstacleTarget.x() * 1e3};
+    t.y = {kObstacleTarget.z() * 1e3};
+    zoom.series.push_back(t);
+    zoom.series.push_back(obstacle);
+    const std::string zpath = o.out_dir + "/cem-planning-obstacle.png";
+    if (!write_plot_png(zoom, zpath, &perr)) {
+      if (error) *error = perr;
+      return kExitFailure;
+    }
+    result.plots.push_back(zpath);
   }
 
   char buf[512];
@@ -398,7 +423,7 @@ int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::
   result.notes.push_back(
       "the obstacle case's geometry is ours (the seed gives none): a 0.8 mm thick cylinder across "
       "the needle's plane, on the planning model's unsteered path at half of the 38 mm depth "
-      "of a target 3 mm lateral; a hit is the needle's surface touching it");
+      "of a target 1.5 mm lateral; a hit is the needle's surface touching it");
   return kExitOk;
 }
 

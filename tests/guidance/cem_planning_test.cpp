@@ -359,5 +359,26 @@ TEST(CemTracker, SwitchesTheBevelWhenThePredictionMissesTheBand) {
   EXPECT_FALSE(a.last_step().flipped);
 }
 
+TEST(CemTracker, AvoidsASideWhoseArcRunsIntoAnObstacle) {
+  sim::Model m = small_model();
+  CemAssistantParams p;
+  p.geometry = small_geometry(m);
+  p.target = p.geometry.entry + p.geometry.axis * 0.03;
+  p.settings.obstacle_horizon = 8e-3;
+  p.settings.obstacle_margin = 0.3e-3;
+  // the 0° arc from the axis at 10 mm depth (κ = 10 /m) is at ½ · 10 · (8 mm)² = 0.32 mm at
+  // 18 mm depth: inside a 0.2 mm sphere at 0.3 mm; the 180° arc is at −0.32 mm there, 0.42 mm
+  // from the sphere's surface (> 0.3 mm)
+  const Eigen::Vector3d c = p.geometry.entry + p.geometry.axis * 0.018 + Eigen::Vector3d(0.3e-3, 0, 0);
+  p.obstacles = {sample_sphere({c, 0.2e-3}, 0.05e-3)};
+  CemPlanningAssistant a(p, std::move(m));
+  a.set_plan(straight_plan(p.geometry));
+  // on the plan (predicted terminal error 0: the plan's 0° would be kept without the obstacle)
+  a.update(tip_at(p.geometry, 0.02, 0.0, 0.01));
+  EXPECT_TRUE(a.last_step().flipped);
+  a.update(tip_at(p.geometry, 0.04, 0.0, 0.01));
+  EXPECT_GT(a.command().rotation, 0.0);  // turning to 180°
+}
+
 }  // namespace
 }  // namespace acus::guidance
