@@ -8,5 +8,6 @@ add_library(acus_guidance
   ct_segmentation.cpp
   ct_registration.cpp
   ct_needle.cpp
+  cem_planning.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)
