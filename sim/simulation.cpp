@@ -69,9 +69,21 @@ State make_rest_state(const Model& model, const Pose& needle_base) {
 
 Simulation::Simulation(Model model, const Pose& initial_base)
     : model_(std::move(model)), initial_base_(initial_base) {
-  state_ = make_rest_state(model_, initial_base_);
   topology_ = make_topology(model_);
   stages_.reserve(8);
+  start();
+}
+
+// The state at t = 0 and solvers without history (factor, PCG start, compliance cache), as
+// after construction: reset() calls it too, so a reset run repeats a fresh one.
+void Simulation::start() {
+  state_ = make_rest_state(model_, initial_base_);
+  report_ = StepReport{};
+  paused_ = false;
+  rupture_retry_ = false;
+  retried_steps_ = 0;
+  needle_.reset();
+  tissue_.reset();  // its worker thread (async refactorisation) ends here
   tissue_ = std::make_unique<TissueSolver>(model_, model_.solver.tissue);
   if (model_.interaction.enabled) needle_ = std::make_unique<NeedleTissue>(model_);
   apply_prescribed(0.0);
@@ -84,17 +96,12 @@ Simulation::Simulation(Model model, const Pose& initial_base)
     }
   }
   tissue_->compute_stress(state_);
-  initial_ = state_;
   backup_ = state_;
 }
 
 Simulation::~Simulation() = default;
 
-void Simulation::reset() {
-  state_ = initial_;
-  paused_ = false;
-  report_ = StepReport{};
-}
+void Simulation::reset() { start(); }
 
 // One tissue step of length h, retried with h/2, h/4, ... (as sub-steps covering h) when the
 // solve fails, produces non-finite values or inverts an element. Returns false when even the

@@ -55,7 +55,10 @@ class Simulation {
   /// after every retry) it does nothing until reset().
   void step(const StepInputs& inputs);
 
-  /// Returns to the initial state with the needle at the initial base pose.
+  /// Returns to the initial state with the needle at the initial base pose, with the solvers
+  /// rebuilt (no factor, PCG history or compliance cache from before), so that the steps after
+  /// a reset repeat those of a fresh simulation exactly (with a deterministic refactorisation
+  /// policy). Costs what construction costs (a factorisation; the initial equilibrium again).
   void reset();
 
   /// Copies the current state into `out` (reusing its storage).
@@ -76,6 +79,7 @@ class Simulation {
   int64_t retried_steps() const { return retried_steps_; }
 
  private:
+  void start();
   bool advance_tissue(double h);
   bool interact(const StepInputs& in, double h, std::chrono::steady_clock::time_point t0);
   void stage_add(const char* name, double seconds);
@@ -83,7 +87,6 @@ class Simulation {
 
   Model model_;
   State state_;
-  State initial_;
   State backup_;
   Pose initial_base_;
   std::unique_ptr<TissueSolver> tissue_;

@@ -263,7 +263,7 @@ TEST(NeedleTissue, HapticResolveMatchesAFullSolve) {
   ModelBuild b = build_model(block_params({gel("gel", 25e3, 0.6, 0.3, 20.0)}, {0.03}));
   ASSERT_TRUE(b.model) << b.errors.front();
   Simulation sim(std::move(*b.model), base_at_tip_depth(*b.model, -0.002));
-  insert(sim, -0.002, 0.012, 0.005);
+  insert(sim, -0.002, 0.009, 0.01);
   const HapticProblem& hp = sim.interaction()->haptic_problem();
   ASSERT_GT(hp.rows_count(), 6);
   HapticForce hf;
@@ -373,6 +373,33 @@ TEST(NeedleTissue, ARigidObstacleIsNeverPenetrated) {
   for (const SimEvent& e : sim.state().interaction.events) contact |= e.kind == "obstacle_contact";
   EXPECT_TRUE(contact);
   if (verbose()) std::printf("deepest %.4f mm, max force %.2f N\n", deepest * 1e3, max_force);
+}
+
+// reset() restarts the solvers too (factor, PCG history, compliance cache keyed by tissue
+// points): the same insertion after a reset repeats a fresh simulation's bit for bit (with a
+// deterministic refactorisation policy)
+TEST(NeedleTissue, ResetRepeatsAFreshSimulationExactly) {
+  ModelParams p = block_params({gel("gel", 25e3, 0.6, 0.3, 20.0)}, {0.03});
+  p.solver.tissue.refactor = RefactorPolicy::EveryN;
+  ModelBuild b = build_model(p);
+  ASSERT_TRUE(b.model) << b.errors.front();
+  ModelBuild b2 = build_model(p);
+  ASSERT_TRUE(b2.model);
+  Simulation sim(std::move(*b.model), base_at_tip_depth(*b2.model, -0.002));
+  insert(sim, -0.002, 0.009, 0.01);
+  const Eigen::Matrix3Xd first_x = sim.state().x;
+  const Eigen::Matrix3Xd first_needle = sim.state().needle.x;
+  ASSERT_GE(sim.state().interaction.sliding.size(), 2u);
+  sim.reset();
+  EXPECT_EQ(sim.state().step, 0);
+  EXPECT_TRUE(sim.state().interaction.sliding.empty());
+  insert(sim, -0.002, 0.009, 0.01);
+  EXPECT_EQ((sim.state().x - first_x).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((sim.state().needle.x - first_needle).cwiseAbs().maxCoeff(), 0.0);
+  // and a fresh one agrees with both
+  Simulation fresh(std::move(*b2.model), base_at_tip_depth(sim.model(), -0.002));
+  insert(fresh, -0.002, 0.009, 0.01);
+  EXPECT_EQ((fresh.state().x - first_x).cwiseAbs().maxCoeff(), 0.0);
 }
 
 }  // namespace
