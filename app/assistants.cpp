@@ -1,10 +1,14 @@
 #include "app/assistants.h"
 
 #include <algorithm>
+#include <atomic>
+#include <thread>
 
+#include "app/experiments/cem_planning.h"
 #include "app/experiments/moreira_curvature.h"
 #include "app/experiments/truth_world.h"
 #include "app/session.h"
+#include "guidance/cem_planning.h"
 #include "guidance/dorileo_steering.h"
 #include "guidance/force_events.h"
 #include "guidance/inverse_fe_tracking.h"
@@ -45,6 +49,43 @@ guidance::moreira::MoreiraParams moreira_from_layers(const Scenario& s, double f
   p.insertion_speed = s.procedure.insertion_speed;
   return p;
 }
+
+// Seed 003's planner takes tens of seconds (it samples dozens of FE insertions): it plans on a
+// worker thread from construction, and until the plan exists the assistance says so and
+// suggests nothing. Destroying it (a reset, another method) cancels the planning.
+class BackgroundCemPlanner final : public guidance::Assistant {
+ public:
+  BackgroundCemPlanner(guidance::CemAssistantParams params, sim::Model model) {
+    params.settings.cancel = &cancel_;
+    inner_ = std::make_unique<guidance::CemPlanningAssistant>(params, std::move(model));
+    worker_ = std::thread([this] {
+      inner_->plan();
+      ready_.store(true, std::memory_order_release);
+    });
+  }
+  ~BackgroundCemPlanner() override {
+    cancel_.store(true);
+    if (worker_.joinable()) worker_.join();
+  }
+  const char* name() const override { return "cem-planning"; }
+  guidance::Assistance update(const guidance::Measurements& m) override {
+    if (!ready_.load(std::memory_order_acquire)) {
+      guidance::Assistance a;
+      a.valid = m.tip.has_value();
+      a.busy = true;
+      a.suggestion.text = "planning (cross-entropy over the coarse FE model)...";
+      return a;
+    }
+    if (worker_.joinable()) worker_.join();
+    return inner_->update(m);
+  }
+
+ private:
+  std::atomic<bool> cancel_{false};
+  std::atomic<bool> ready_{false};
+  std::unique_ptr<guidance::CemPlanningAssistant> inner_;
+  std::thread worker_;  // last: it uses the members above
+};
 
 }  // namespace
 
@@ -93,6 +134,19 @@ std::unique_ptr<guidance::Assistant> make_assistant(const std::string& method,
     return std::make_unique<guidance::InverseFeTracker>(
         std::make_unique<sim::Simulation>(std::move(*model), start_base),
         guidance::PolylinePath(std::move(pts)), set, 0.0);
+  }
+  if (method == "cem-planning") {
+    // the planner's own model: the scenario's E off by the factor, a 1.5 times coarser mesh and
+    // a twice longer time step (as in `acus experiment cem-planning`)
+    const Scenario model_scenario = experiments::cem_planning_model_scenario(s, factor, 1.5, 2.0);
+    std::optional<sim::Model> model = build_scenario_model(model_scenario, nullptr, error);
+    if (!model) return nullptr;
+    guidance::CemAssistantParams p;
+    p.geometry = experiments::cem_driver_geometry(s);
+    p.target = first_target(s);
+    p.settings.insertion_speed = std::min(s.procedure.insertion_speed, a.max_insertion_speed);
+    p.settings.control_period = s.model.solver.time_step;
+    return std::make_unique<BackgroundCemPlanner>(p, std::move(*model));
   }
   if (method == "force-events") {
     guidance::ForceEventsParams p;

@@ -184,6 +184,7 @@ int cmd_run(const RunOptions& o) {
   nlohmann::json base_force = nlohmann::json::array();
   int constraint_not_converged = 0;
   while (session->snapshot().time + 0.5 * h < seconds && !session->simulation().paused()) {
+    session->wait_for_assistant();  // a planning assistant first (headless)
     session->step();
     const sim::Snapshot& snap = session->snapshot();
     step_s.push_back(snap.step_seconds);

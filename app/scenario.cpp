@@ -1145,7 +1145,7 @@ void read_assistant(const Reader& t, AssistantSettings& a) {
                 "max_turn_speed_deg_s", "settle_s"});
   static const std::initializer_list<std::string_view> kMethods = {
       "straight-line", "dorileo-steering", "moreira-curvature", "inverse-fe-tracking",
-      "force-events"};
+      "force-events", "cem-planning"};
   std::size_t choice = 0;
   if (t.get_choice("method", choice, kMethods)) a.method = std::string(*(kMethods.begin() + choice));
   static const std::initializer_list<std::string_view> kDrives = {"scripted", "manual", "assisted",

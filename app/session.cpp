@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <thread>
 
 #include "app/assistants.h"
 #include "sim/core/units.h"
@@ -182,7 +184,21 @@ bool Session::finish_recording(std::string* error) {
 void Session::run_until(double seconds) {
   // the small tolerance keeps run_until(1.0) from taking one extra step through rounding
   const double h = sim_->model().solver.time_step;
-  while (sim_->state().time + 0.5 * h < seconds && !sim_->paused()) step();
+  while (sim_->state().time + 0.5 * h < seconds && !sim_->paused()) {
+    wait_for_assistant();
+    step();
+  }
+}
+
+void Session::publish_assistance() {
+  status_.assistance = assistant_->update(measurements(std::nullopt));
+}
+
+void Session::wait_for_assistant() {
+  while (status_.assistance.busy) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    publish_assistance();
+  }
 }
 
 void Session::set_mode(DriveMode mode) {

@@ -106,8 +106,11 @@ class Session {
 
   /// Advances the scripted procedure and the world by one time step.
   void step();
-  /// Steps until the simulated time reaches `seconds` (from the start).
+  /// Steps until the simulated time reaches `seconds` (from the start). Headless: before each
+  /// step it waits while the assistant is busy (planning on its worker thread).
   void run_until(double seconds);
+  /// Waits (sleeping) while the assistant reports busy; headless runs call it before a step.
+  void wait_for_assistant();
   /// Back to t = 0 (the drive mode stays; a manual base returns to the scripted start pose).
   void reset();
   /// Switches how the base is driven; manual mode starts from the base pose of the last step.
@@ -151,6 +154,7 @@ class Session {
   Pose commanded_base(double t) const;
   Pose scripted_start() const;
   void execute(double h);
+  void publish_assistance();
   bool latch(const guidance::Assistance& a);
   guidance::Measurements measurements(const std::optional<devices::EmSample>& fresh) const;
   bool make_rig(std::string* error);

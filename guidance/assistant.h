@@ -71,6 +71,8 @@ struct Assistance {
   bool valid = false;                          // false until there is a measurement
   bool stale = false;                          // measurements too old to steer on (tracker
                                                // dropout): the suggestion is withheld
+  bool busy = false;                           // still preparing (e.g. planning on a worker
+                                               // thread): no suggestion yet; headless runs wait
   std::vector<Eigen::Vector3d> predicted_path; // predicted tip path from the tip onwards [m]
   std::vector<Eigen::Vector3d> planned_path;   // the plan being followed, if any [m]
   std::optional<Eigen::Vector3d> suggested_entry;  // suggested entry point on the surface [m]

@@ -353,11 +353,19 @@ CemPlanResult cem_plan(const sim::Model& model, const DriverGeometry& g,
     for (int w = 0; w < workers; ++w) {
       pool.emplace_back([&, w] {
         for (int i = w; i < N; i += workers) {
+          if (s.cancel && s.cancel->load(std::memory_order_relaxed)) {
+            outs[i].cost.total = std::numeric_limits<double>::infinity();
+            continue;
+          }
           outs[i] = rollout_plan(model, g, plans[i], target, obstacles, s);
         }
       });
     }
     for (std::thread& t : pool) t.join();
+    if (s.cancel && s.cancel->load(std::memory_order_relaxed)) {
+      res.cancelled = true;
+      break;
+    }
     res.samples += N;
     // elites in index order of ties (stable sort on cost)
     std::vector<int> order(N);
@@ -634,6 +642,7 @@ Assistance CemPlanningAssistant::update(const Measurements& m) {
   a.suggestion.insertion = cmd_.travel - m.insertion;
   a.suggestion.rotation = cmd_.rotation - m.rotation;
   a.suggestion.base_translation = lat * (cmd_.guide - reported_guide);
+  a.suggestion.base_pose = command_pose();  // the tracker's own schedule (autonomous mode)
   a.suggestion.any = std::abs(a.suggestion.insertion) > 1e-9 ||
                      std::abs(a.suggestion.rotation) > 1e-9 ||
                      a.suggestion.base_translation.norm() > 1e-9;

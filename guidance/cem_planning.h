@@ -46,6 +46,7 @@
 // `obstacle_margin` of an obstacle is not taken when the other side's does not.
 
 #include <Eigen/Core>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -162,6 +163,8 @@ struct CemSettings {
   int workers = 2;                   // threads (one simulation each); fixed, not the machine's
                                      // core count, so that results do not depend on it
   uint64_t seed = 1;                 // sampling seed
+  const std::atomic<bool>* cancel = nullptr;  // set and true: planning stops before the next
+                                     // sample (the result is the best so far, `cancelled`)
   // cost (eqs. (1)–(5))
   double w_target = 1e6;             // w_t [1/m²]: 1 mm of error costs 1
   double w_compression = 2e3;        // w_c [1/m]: 0.5 mm mean displacement costs 1
@@ -206,6 +209,7 @@ struct CemPlanResult {
                                   // (> 0: towards +lateral at 0°)
   std::vector<double> best_cost;  // best J after each iteration
   std::vector<std::string> warnings;
+  bool cancelled = false;         // stopped through CemSettings::cancel
 };
 
 /// Turns a plan into one command per time step h (rotation first, then insertion with the

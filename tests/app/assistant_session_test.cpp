@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <thread>
 
 #include "app/assistants.h"
 #include "app/scenario.h"
@@ -258,6 +260,45 @@ TEST(DevicesView, CountsTheTrackerFramesAndTheForceReadings) {
   EXPECT_GT(d.ft_samples, 0u);
   ASSERT_TRUE(d.has_ft);
   EXPECT_NEAR(d.ft.world_time, session->snapshot().time, 1e-12);
+}
+
+// cem-planning plans on a worker thread: the session keeps stepping, the assistance says it is
+// planning, then the plan and the tracker's suggestion appear
+TEST(Assistants, CemPlanningPlansInTheBackgroundThenTracks) {
+  std::string error;
+  auto session = Session::create(
+      small("[assistant]\nmethod = \"cem-planning\"\ndrive = \"autonomous\"\n"), &error);
+  ASSERT_TRUE(session) << error;
+  const Pose b0 = session->snapshot().needle_base;
+  session->step();
+  EXPECT_NE(session->status().assistance.suggestion.text.find("planning"), std::string::npos);
+  EXPECT_TRUE(session->status().assistance.busy);
+  EXPECT_FALSE(session->status().assistance.suggestion.any);
+  // wait (bounded, not timed) for the plan; the session holds still meanwhile
+  for (int i = 0; i < 6000 && session->status().assistance.planned_path.empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    session->step();
+  }
+  const guidance::Assistance& a = session->status().assistance;
+  ASSERT_FALSE(a.planned_path.empty()) << "no plan after 5 minutes";
+  EXPECT_FALSE(a.busy);
+  EXPECT_LT((session->snapshot().needle_base.translation() - b0.translation()).norm(), 1e-12);
+  EXPECT_TRUE(a.suggestion.any);
+  EXPECT_TRUE(a.suggestion.base_pose.has_value());
+}
+
+// headless: run_until waits for a busy (planning) assistant before stepping, so a scripted
+// autonomous run executes the plan instead of holding through it
+TEST(Assistants, HeadlessRunsWaitForThePlan) {
+  std::string error;
+  auto session = Session::create(
+      small("[assistant]\nmethod = \"cem-planning\"\ndrive = \"autonomous\"\n"), &error);
+  ASSERT_TRUE(session) << error;
+  const Pose b0 = session->snapshot().needle_base;
+  session->run_until(0.5);
+  EXPECT_FALSE(session->status().assistance.busy);
+  EXPECT_FALSE(session->status().assistance.planned_path.empty());
+  EXPECT_GT((session->snapshot().needle_base.translation() - b0.translation()).norm(), 1e-4);
 }
 
 }  // namespace

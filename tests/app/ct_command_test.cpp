@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -98,7 +99,10 @@ struct AcusRun {
 
 AcusRun acus(const std::string& args) {
   const fs::path dir = fs::temp_directory_path();
-  const std::string out = (dir / "acus_ct_out.txt").string(), err = (dir / "acus_ct_err.txt").string();
+  // per process: ctest runs the tests of this file in parallel
+  const std::string pid = std::to_string(::getpid());
+  const std::string out = (dir / ("acus_ct_out_" + pid + ".txt")).string(),
+                    err = (dir / ("acus_ct_err_" + pid + ".txt")).string();
   const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " + args +
                           " >'" + out + "' 2>'" + err + "'";
   const int status = std::system(cmd.c_str());
@@ -114,7 +118,7 @@ AcusRun acus(const std::string& args) {
 }
 
 TEST(CtCommand, WritesANrrdAndADicomSeriesOfTheScenario) {
-  const fs::path dir = fs::temp_directory_path() / "acus_ct_command";
+  const fs::path dir = fs::temp_directory_path() / ("acus_ct_command_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string nrrd = (dir / "scan.nrrd").string();
@@ -154,11 +158,12 @@ TEST(CtCommand, BadArgumentsExitWithTwoAndAMessage) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--out"), std::string::npos) << r.err;
   // a scenario with a bad [devices.ct] key: the file and the line
-  const fs::path bad = fs::temp_directory_path() / "acus_ct_bad.toml";
+  const fs::path bad = fs::temp_directory_path() / ("acus_ct_bad_" + std::to_string(::getpid()) + ".toml");
   std::ofstream(bad) << kBase << "[devices.ct]\nnoise_hu = -3\n";
   r = acus("ct '" + bad.string() + "' --out /tmp/x.nrrd");
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.err.find("acus_ct_bad.toml:16: devices.ct.noise_hu must be >= 0"), std::string::npos)
+  EXPECT_NE(r.err.find(bad.filename().string() + ":16: devices.ct.noise_hu must be >= 0"),
+            std::string::npos)
       << r.err;
   // a region of interest too large for the voxel size
   std::ofstream(bad, std::ios::trunc)
