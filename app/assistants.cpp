@@ -164,8 +164,4 @@ std::unique_ptr<guidance::Assistant> make_assistant(const std::string& method,
   return nullptr;
 }
 
-double settle_time(const Scenario& scenario, const guidance::Suggestion& s) {
-  return scenario.assistant.settle >= 0.0 ? scenario.assistant.settle : s.settle;
-}
-
 }  // namespace acus::app

@@ -23,8 +23,4 @@ std::unique_ptr<guidance::Assistant> make_assistant(const std::string& method,
                                                     const Scenario& scenario,
                                                     const Pose& start_base, std::string* error);
 
-/// The pause after each executed suggestion in autonomous mode: the scenario's settle_s when
-/// given, else the suggestion's own (a method that measures the needle at rest asks for one).
-double settle_time(const Scenario& scenario, const guidance::Suggestion& s);
-
 }  // namespace acus::app

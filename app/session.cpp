@@ -212,7 +212,7 @@ void Session::set_mode(DriveMode mode) {
     manual_base_ = snapshot_.needle_base;
   }
   exec_ = Execution{};
-  status_.execution.active = status_.execution.settling = false;
+  status_.execution.settling = false;
   status_.execution.what.clear();
   status_.mode = mode;
   const char* what = "scripted insertion";
@@ -239,7 +239,7 @@ bool Session::set_assistant(const std::string& method, std::string* error) {
   scenario_.assistant.method = method;
   status_.assistant_method = method;
   status_.log.push_back("assistant: " + method + " (the session restarts)");
-  reset();
+  reset_with(std::move(a));
   return true;
 }
 
@@ -273,7 +273,8 @@ bool Session::latch(const guidance::Assistance& a) {
   e.lateral = s.base_translation;
   e.pivot = s.pivot;
   e.insertion = s.insertion;
-  e.settle = settle_time(scenario_, s);
+  // the scenario's settle_s when given, else the pause the method asks for
+  e.settle = scenario_.assistant.settle >= 0.0 ? scenario_.assistant.settle : s.settle;
   const Eigen::Vector3d dir = scenario_.procedure.direction.normalized();
   if (last_tip_) {
     const double depth = (last_tip_->position - entry_).dot(dir);
@@ -296,7 +297,6 @@ bool Session::latch(const guidance::Assistance& a) {
   e.active = std::abs(e.rotation) > 1e-6 || e.lateral.norm() > 1e-7 || std::abs(e.insertion) > 1e-7;
   if (!e.active) return false;
   exec_ = e;
-  status_.execution.active = true;
   if (!s.text.empty()) {
     char t[32];
     std::snprintf(t, sizeof(t), "%.2f s: ", sim_->state().time);
@@ -378,12 +378,10 @@ void Session::execute(double h) {
   } else {
     e.active = false;
     e.settle_until = t + e.settle;
-    view.active = false;
     ++view.executed;
     view.what = "suggestion executed";
     return;
   }
-  view.active = true;
   view.what = buf;
 }
 
@@ -403,13 +401,15 @@ void Session::jog(const Eigen::Vector3d& translation, double rotation) {
   if (status_.mode == DriveMode::Autonomous) set_mode(DriveMode::Assisted);
   if (status_.mode != DriveMode::Assisted) set_mode(DriveMode::Manual);
   exec_.active = false;
-  status_.execution.active = false;
   manual_base_.translation() += translation;
   manual_base_.linear() =
       manual_base_.linear() * Eigen::AngleAxisd(rotation, Eigen::Vector3d::UnitZ()).matrix();
 }
 
-void Session::reset() {
+void Session::reset() { reset_with(nullptr); }
+
+// Back to t = 0 running `assistant`, or (null) the scenario's method made anew.
+void Session::reset_with(std::unique_ptr<guidance::Assistant> assistant) {
   sim_->reset();
   manual_base_ = sim_->state().needle_base;
   status_.tip_trail.clear();
@@ -419,13 +419,15 @@ void Session::reset() {
   next_history_depth_ = 0.0;
   tracker_ = std::make_unique<devices::EmTracker>(scenario_.em_tracker);
   force_sensor_ = std::make_unique<devices::ForceSensor>(scenario_.force_sensor);
-  std::string why;
-  // it was made from the same scenario once: it cannot fail now
-  if (auto a = make_assistant(scenario_.assistant.method, scenario_, sim_->state().needle_base, &why)) {
-    assistant_ = std::move(a);
+  if (!assistant) {
+    // it was made from the same scenario once: it cannot fail now
+    std::string why;
+    assistant = make_assistant(scenario_.assistant.method, scenario_, sim_->state().needle_base, &why);
+    if (!assistant) status_.log.push_back("error: " + why);
+  }
+  if (assistant) {
+    assistant_ = std::move(assistant);
     status_.assistant_method = scenario_.assistant.method;
-  } else {
-    status_.log.push_back("error: " + why);
   }
   last_tip_.reset();
   last_force_.reset();
@@ -500,6 +502,7 @@ void Session::publish() {
   const ProcedureParams& p = scenario_.procedure;
   const Eigen::Vector3d dir = p.direction.normalized();
   const guidance::Measurements m = measurements(em);
+  status_.execution.active = exec_.active;  // derived: the view of exec_
   status_.assistance = assistant_->update(m);
   for (const std::string& w : status_.assistance.warnings) {
     // once per kind of warning: the same text with other numbers is not logged again

@@ -153,6 +153,7 @@ class Session {
   Session() = default;
   Pose commanded_base(double t) const;
   Pose scripted_start() const;
+  void reset_with(std::unique_ptr<guidance::Assistant> assistant);
   void execute(double h);
   void publish_assistance();
   bool latch(const guidance::Assistance& a);

@@ -22,37 +22,18 @@ SimulationRunner::~SimulationRunner() {
   if (thread_.joinable()) thread_.join();
 }
 
-void SimulationRunner::post(RunnerCommand c) {
+void SimulationRunner::push(Queued q) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({c, std::nullopt, std::nullopt, std::nullopt});
+    queue_.push_back(std::move(q));
   }
   cv_.notify_all();
 }
 
-void SimulationRunner::post(const Jog& jog) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::Manual, jog, std::nullopt, std::nullopt});
-  }
-  cv_.notify_all();
-}
-
-void SimulationRunner::post_record(const std::string& path) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::StopRecording, std::nullopt, std::nullopt, path});
-  }
-  cv_.notify_all();
-}
-
-void SimulationRunner::post_assistant(const std::string& method) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    queue_.push_back({RunnerCommand::Reset, std::nullopt, method, std::nullopt});
-  }
-  cv_.notify_all();
-}
+void SimulationRunner::post(RunnerCommand c) { push(c); }
+void SimulationRunner::post(const Jog& jog) { push(jog); }
+void SimulationRunner::post_record(const std::string& path) { push(RecordStart{path}); }
+void SimulationRunner::post_assistant(const std::string& method) { push(AssistantChange{method}); }
 
 void SimulationRunner::publish() {
   Published& p = buffer_.write_slot();
@@ -82,22 +63,21 @@ void SimulationRunner::loop() {
     }
     bool changed = false;
     for (const Queued& q : commands) {
-      if (q.jog) {
-        session_.jog(q.jog->translation, q.jog->rotation);  // takes effect at the next step;
+      if (const Jog* jog = std::get_if<Jog>(&q)) {
+        session_.jog(jog->translation, jog->rotation);  // takes effect at the next step;
         continue;  // the real-time clock keeps running (jogs arrive every UI frame)
       }
-      if (q.record) {
+      changed = true;
+      if (const RecordStart* r = std::get_if<RecordStart>(&q)) {
         std::string error;
-        if (!session_.start_recording(*q.record, &error)) session_.log("error: " + error);
-        changed = true;
+        if (!session_.start_recording(r->path, &error)) session_.log("error: " + error);
         continue;
       }
-      if (q.assistant) {
-        session_.set_assistant(*q.assistant, nullptr);  // a failure is in the session's log
-        changed = true;
+      if (const AssistantChange* a = std::get_if<AssistantChange>(&q)) {
+        session_.set_assistant(a->method, nullptr);  // a failure is in the session's log
         continue;
       }
-      switch (q.command) {
+      switch (std::get<RunnerCommand>(q)) {
         case RunnerCommand::Start: running_ = true; break;
         case RunnerCommand::Pause: running_ = false; break;
         case RunnerCommand::Toggle: running_ = !running_; break;
@@ -119,7 +99,6 @@ void SimulationRunner::loop() {
           break;
         }
       }
-      changed = true;
     }
     const auto now = Clock::now();
     const double dt = std::min(std::chrono::duration<double>(now - last).count(), 0.1);

@@ -12,6 +12,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <variant>
 
 #include "app/session.h"
 #include "sim/core/triple_buffer.h"
@@ -79,12 +80,14 @@ class SimulationRunner {
   TripleBuffer<Published> buffer_;
   std::mutex mutex_;               // guards queue_ only
   std::condition_variable cv_;
-  struct Queued {
-    RunnerCommand command = RunnerCommand::Start;
-    std::optional<Jog> jog;  // set: a move instead of `command`
-    std::optional<std::string> assistant;  // set: an assistant change instead of `command`
-    std::optional<std::string> record;     // set: start recording into this file instead
+  struct AssistantChange {
+    std::string method;  // Session::set_assistant
   };
+  struct RecordStart {
+    std::string path;  // Session::start_recording
+  };
+  using Queued = std::variant<RunnerCommand, Jog, AssistantChange, RecordStart>;
+  void push(Queued q);
   std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};
   bool running_;

@@ -21,32 +21,10 @@
 #include "app/scenario.h"
 #include "app/session.h"
 #include "sim/needle_tissue.h"
+#include "tests/bench/step_stats.h"
 
-namespace {
-
-struct Stats {
-  double min = 0, median = 0, mean = 0, p99 = 0, max = 0;
-};
-
-Stats stats(std::vector<double> v) {
-  Stats s;
-  if (v.empty()) return s;
-  std::sort(v.begin(), v.end());
-  s.min = v.front();
-  s.max = v.back();
-  for (double x : v) s.mean += x / static_cast<double>(v.size());
-  auto pct = [&](double p) {
-    const double idx = p * static_cast<double>(v.size() - 1);
-    const size_t lo = static_cast<size_t>(idx);
-    const size_t hi = std::min(lo + 1, v.size() - 1);
-    return v[lo] + (idx - static_cast<double>(lo)) * (v[hi] - v[lo]);
-  };
-  s.median = pct(0.5);
-  s.p99 = pct(0.99);
-  return s;
-}
-
-}  // namespace
+using acus::bench::Stats;
+using acus::bench::stats;
 
 int main(int argc, char** argv) {
   if (argc < 2) {
