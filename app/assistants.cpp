@@ -152,6 +152,7 @@ std::unique_ptr<guidance::Assistant> make_assistant(const std::string& method,
     guidance::ForceEventsParams p;
     p.period = s.model.solver.time_step;
     p.kalman.period = p.period;
+    p.min_friction_span = guidance::friction_span_for(s.model.interaction.constraint_distance);
     std::vector<sim::Material> layers = s.model.layers;
     for (auto& l : layers) l.young_modulus *= factor;
     return std::make_unique<guidance::ForceEventsAssistant>(p, std::move(layers));

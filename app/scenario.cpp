@@ -1091,7 +1091,7 @@ void read_moreira(const Reader& t, MoreiraSettings& m) {
   m.present = true;
   t.allow_only({"model_layer_top_mm", "model_young_modulus_kpa", "obstacle_mm", "obstacle_radius_mm",
                 "clearance_mm", "target_amplitude_mm", "target_frequency_hz", "period_s",
-                "tracking_rate_hz", "window", "kalman_q", "kalman_r", "fit_gate",
+                "tracking_rate_hz", "window", "kalman_q", "kalman_r", "fit_gate", "fit_blocks",
                 "max_roll_speed_deg_s"});
   auto numbers = [&](std::string_view key, std::vector<double>& out, double unit, const Range& r) {
     const auto it = t.item(key, Need::Required);
@@ -1135,6 +1135,7 @@ void read_moreira(const Reader& t, MoreiraSettings& m) {
   t.get_number("kalman_q", m.kalman_q, 1.0, Range::above(0));
   t.get_number("kalman_r", m.kalman_r, 1.0, Range::above(0));
   t.get_number("fit_gate", m.fit_gate, 1.0, Range::above(0));
+  t.get_integer("fit_blocks", m.fit_blocks, Range::at_least(1).at_most(100));
   t.get_number("max_roll_speed_deg_s", m.max_roll_speed, units::kDeg, Range::above(0).at_most(36000));
 }
 

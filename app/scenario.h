@@ -81,6 +81,7 @@ struct MoreiraSettings {
   int window = 30;                      // tip poses per online fit
   double kalman_q = 0.01, kalman_r = 0.1;
   double fit_gate = 0.5;                // fits with curvature std above this fraction are not fused
+  int fit_blocks = 1;                   // blocks per online fit (1: the paper's one-block circle)
   double max_roll_speed = 12.566370614359172;  // axial rotation speed limit [rad/s] (720°/s)
 };
 

@@ -190,6 +190,10 @@ HingeFit fit_hinge(const std::vector<double>& s, const std::vector<double>& f, i
 // ---------------------------------------------------------------------------------------------
 // [SECTION] Parametrisation
 
+double friction_span_for(double constraint_distance) {
+  return std::max(4e-3, 2.0 * constraint_distance);
+}
+
 void correct_materials(const std::vector<LayerEstimate>& measured,
                        const std::vector<LayerEstimate>& model,
                        std::vector<sim::Material>& layers) {

@@ -216,11 +216,18 @@ struct ForceEventsParams {
   int settle_samples = 3;             // samples after a drop before the new phase's origin is
                                       // taken (the tissue's transient)
   double min_friction_span = 4e-3;    // the friction slope is taken only from a segment that
-                                      // cuts this far before the next layer's rise [m]
+                                      // cuts this far before the next layer's rise [m]; see
+                                      // friction_span_for
   double contact_force = 0.03;        // rise above the phase's starting force that marks the
                                       // contact with the next layer: the Kelvin–Voigt origin p0
                                       // (seed 002: f = 0 while p <= p0) [N]
 };
+
+/// The shortest segment a friction slope is taken from when the shaft is bound to the tissue
+/// every `constraint_distance` [m] (the method's own simulation's setting): the friction then
+/// rises in steps, one per new sliding point, so a slope needs two steps (2 × the distance) to
+/// mean anything; never below 4 mm.
+double friction_span_for(double constraint_distance);
 
 /// Samples of the estimator's time series (for plots and tests).
 struct ForceEventsTrace {

@@ -21,6 +21,22 @@ PolylinePath::PolylinePath(std::vector<Eigen::Vector3d> points) : pts_(std::move
   length_ = pts_.empty() ? 0.0 : arc_.back();
 }
 
+PolylinePath::PolylinePath(std::vector<Eigen::Vector3d> points, std::vector<double> times)
+    : PolylinePath(std::move(points)) {
+  times_ = std::move(times);
+  times_ok_ = times_.size() == pts_.size() && std::is_sorted(times_.begin(), times_.end());
+}
+
+double PolylinePath::arc_at_time(double t) const {
+  if (times_.empty() || !times_ok_) return 0.0;
+  if (t <= times_.front()) return 0.0;
+  if (t >= times_.back()) return length_;
+  const size_t i = static_cast<size_t>(std::upper_bound(times_.begin(), times_.end(), t) - times_.begin());
+  const double dt = times_[i] - times_[i - 1];
+  const double u = dt > 0.0 ? (t - times_[i - 1]) / dt : 1.0;
+  return arc_[i - 1] + u * (arc_[i] - arc_[i - 1]);
+}
+
 Eigen::Vector3d PolylinePath::point_at(double s) const {
   if (pts_.empty()) return Eigen::Vector3d::Zero();
   if (s <= 0.0 || pts_.size() == 1) return pts_.front();
@@ -144,7 +160,13 @@ Assistance InverseFeTracker::update(const Measurements& m) {
     return a;
   }
   // 3. the error against the reference point and tangent
-  const double s_ref = std::clamp(set_.speed * (m.time - start_time_), 0.0, path_.length());
+  // the reference: where the trajectory is due now (a timed plan), else a point advancing at
+  // the set speed along the curve
+  auto reference_arc = [&](double t) {
+    return path_.timed() ? path_.arc_at_time(t - start_time_)
+                         : std::clamp(set_.speed * (t - start_time_), 0.0, path_.length());
+  };
+  const double s_ref = reference_arc(m.time);
   const Eigen::Vector3d t = path_.point_at(s_ref);
   const Eigen::Vector3d tau = path_.tangent_at(s_ref);
   Eigen::Matrix<double, 6, 1> e;
@@ -155,7 +177,7 @@ Assistance InverseFeTracker::update(const Measurements& m) {
   j.bottomRows<3>() *= set_.eta;
   // the gain on the error plus the reference's motion over the next step (feed-forward)
   const double h = model_->model().solver.time_step;
-  const double s_next = std::clamp(s_ref + set_.speed * h, 0.0, path_.length());
+  const double s_next = reference_arc(m.time + h);
   Eigen::Matrix<double, 6, 1> drive = set_.gain * e;
   drive.head<3>() -= path_.point_at(s_next) - t;
   drive.tail<3>() -= set_.eta * (path_.tangent_at(s_next) - tau);

@@ -38,7 +38,14 @@ class PolylinePath {
  public:
   PolylinePath() = default;
   explicit PolylinePath(std::vector<Eigen::Vector3d> points);
-  bool valid() const { return pts_.size() >= 2 && length_ > 0.0; }
+  /// A trajectory: `times` [s] (non-decreasing, one per point) say when each point is to be
+  /// reached; invalid when the sizes differ or the times decrease.
+  PolylinePath(std::vector<Eigen::Vector3d> points, std::vector<double> times);
+  bool valid() const { return pts_.size() >= 2 && length_ > 0.0 && times_ok_; }
+  /// True when the path has times (a trajectory), see arc_at_time.
+  bool timed() const { return !times_.empty(); }
+  /// Arc length reached at time t [s] (linear in time between points; clamped to the ends).
+  double arc_at_time(double t) const;
   double length() const { return length_; }
   /// Point at arc length s (clamped to [0, length]).
   Eigen::Vector3d point_at(double s) const;
@@ -51,6 +58,8 @@ class PolylinePath {
  private:
   std::vector<Eigen::Vector3d> pts_;
   std::vector<double> arc_;  // arc length at each point
+  std::vector<double> times_;  // empty: a geometric path
+  bool times_ok_ = true;
   double length_ = 0.0;
 };
 
@@ -60,10 +69,11 @@ struct InverseFeSettings {
   double gain = 0.3;               // fraction of the error corrected per step (0, 1]: below 1
                                    // the loop tolerates a model Jacobian that is off
   double damping = 0.02;           // μ of the damped least squares (of J's scale, 1 ≈ rigid)
-  double speed = 0.005;            // advance of the reference along the curve [m/s]
+  double speed = 0.005;            // advance of the reference along the curve [m/s] (a path
+                                   // without times; a timed one gives the reference itself)
   double max_translation = 0.2e-3; // per control step, along the needle and sideways each [m]
   double max_rotation = 0.004;     // per control step [rad]
-  double observer_gain = 0.2;      // α of the offset filter per EM sample (0, 1]
+  double observer_gain = 0.05;     // α of the offset filter per EM sample (0, 1]
   double stale_after = 0.15;       // tip measurement age that stops the motion [s]
   double unreachable_error = 5e-3; // a tracking error beyond this gives a warning [m]
 };

@@ -230,6 +230,121 @@ ArcFit fit_arc(const std::vector<Eigen::Vector3d>& pts) {
   return a;
 }
 
+namespace {
+
+// One step of the arc model with a signed curvature (eqs. 7-9, seed 004; κ > 0 bends towards
+// the bevel, +x; κ = 0 is straight): roll by `alpha`, then insert `s` on the arc.
+TipPose arc_step(const TipPose& t, double alpha, double s, double kappa) {
+  const Eigen::Matrix3d r = t.r * Eigen::AngleAxisd(alpha, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const double turn = kappa * s;
+  Eigen::Vector3d inc;
+  if (std::abs(turn) < 1e-6) {
+    inc = {0.5 * kappa * s * s, 0.0, s * (1.0 - turn * turn / 6.0)};  // series of the arc
+  } else {
+    inc = {(1.0 - std::cos(turn)) / kappa, 0.0, std::sin(turn) / kappa};
+  }
+  TipPose out;
+  out.p = t.p + r * inc;
+  out.r = r * Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  return out;
+}
+
+// The model's positions at every pose for the unknowns θ = (p0, turn about x, turn about y,
+// κ, c) (see fit_span), stacked into `out` (3 rows per pose).
+constexpr int kSpanUnknowns = 7;
+void span_model(const std::vector<TrackedPose>& poses, const Eigen::Matrix<double, kSpanUnknowns, 1>& th,
+                Eigen::VectorXd& out) {
+  TipPose t;
+  t.p = th.head<3>();
+  t.r = poses[0].r * Eigen::AngleAxisd(th[3], Eigen::Vector3d::UnitX()).toRotationMatrix() *
+        Eigen::AngleAxisd(th[4], Eigen::Vector3d::UnitY()).toRotationMatrix();
+  out.resize(3 * static_cast<Eigen::Index>(poses.size()));
+  out.head<3>() = t.p;
+  for (size_t i = 1; i < poses.size(); ++i) {
+    const double alpha = wrap_angle(poses[i].roll - poses[i - 1].roll);
+    const double s = th[6] * (poses[i].insertion - poses[i - 1].insertion);
+    t = arc_step(t, alpha, s, th[5]);
+    out.segment<3>(3 * static_cast<Eigen::Index>(i)) = t.p;
+  }
+}
+
+}  // namespace
+
+SpanFit fit_span(const std::vector<TrackedPose>& poses) {
+  SpanFit f;
+  const int n = static_cast<int>(poses.size());
+  if (n < 8) return f;
+  f.span = poses.back().insertion - poses.front().insertion;
+  if (!(f.span > 1e-3)) return f;  // under a millimetre of insertion: nothing to fit
+  using Vec = Eigen::Matrix<double, kSpanUnknowns, 1>;
+  using Mat = Eigen::Matrix<double, kSpanUnknowns, kSpanUnknowns>;
+  Eigen::VectorXd meas(3 * n);
+  for (int i = 0; i < n; ++i) meas.segment<3>(3 * i) = poses[static_cast<size_t>(i)].p;
+  Vec th = Vec::Zero();
+  th.head<3>() = poses.front().p;
+  // c from the advance along the first pose's axis per unit of insertion
+  th[6] = std::clamp((poses.back().p - poses.front().p).dot(poses.front().r.col(2)) / f.span, 0.3, 1.5);
+  // central-difference steps: 0.1 µm, 1 µrad, 1e-3 /m (a 1 km radius), 1e-6
+  const Vec h = (Vec() << 1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 1e-3, 1e-6).finished();
+  Eigen::VectorXd model, plus, minus;
+  auto cost = [&](const Vec& x) {
+    span_model(poses, x, model);
+    return (meas - model).squaredNorm();
+  };
+  Eigen::MatrixXd jac(3 * n, kSpanUnknowns);
+  auto jacobian = [&](const Vec& x) {
+    for (int k = 0; k < kSpanUnknowns; ++k) {
+      Vec a = x, b = x;
+      a[k] += h[k];
+      b[k] -= h[k];
+      span_model(poses, a, plus);
+      span_model(poses, b, minus);
+      jac.col(k) = (plus - minus) / (2.0 * h[k]);
+    }
+  };
+  // Levenberg-Marquardt with Marquardt's diagonal scaling (the unknowns' units differ)
+  double c = cost(th), lambda = 1e-3;
+  bool converged = false;
+  while (!converged && f.iterations < 50) {
+    ++f.iterations;
+    jacobian(th);
+    span_model(poses, th, model);
+    const Eigen::VectorXd res = meas - model;
+    const Mat jtj = jac.transpose() * jac;
+    const Vec g = jac.transpose() * res;
+    bool improved = false;
+    for (int tries = 0; tries < 10 && !improved; ++tries) {
+      Mat a = jtj;
+      a.diagonal() += lambda * jtj.diagonal().cwiseMax(1e-30);
+      const Vec step = a.ldlt().solve(g);
+      if (!step.allFinite()) break;
+      const double c_new = cost(th + step);
+      if (c_new < c) {
+        const double gain = c - c_new;
+        th += step;
+        c = c_new;
+        lambda = std::max(lambda / 3.0, 1e-9);
+        improved = true;
+        converged = gain <= 1e-12 * c + 1e-30;
+      } else {
+        lambda *= 4.0;
+      }
+    }
+    if (!improved) break;  // no step lowers the cost: at the minimum (or stuck)
+  }
+  jacobian(th);
+  const Mat jtj = jac.transpose() * jac;
+  const Eigen::LDLT<Mat> ldlt(jtj);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) return f;
+  const Mat cov = ldlt.solve(Mat::Identity());
+  const double sigma2 = c / std::max(1, 3 * n - kSpanUnknowns);
+  f.curvature = th[5];
+  f.curvature_std = std::sqrt(std::max(0.0, sigma2 * cov(5, 5)));
+  f.rms = std::sqrt(c / n);
+  f.ok = th.allFinite() && std::isfinite(f.curvature_std);
+  return f;
+}
+
 // -------------------------------------------------------------------------------------------
 // [SECTION] fusion
 // -------------------------------------------------------------------------------------------
@@ -496,8 +611,34 @@ void MoreiraAssistant::decide(const Measurements& m) {
   rec.depth = depth;
   rec.r_offline = offline_radius_at(depth);
   rec.r_online = std::numeric_limits<double>::quiet_NaN();
-  // online estimate from the last `window` poses of the block (no rotation inside it)
-  if (static_cast<int>(samples_.size()) >= std::max(4, p_.window / 2)) {
+  if (p_.fit_blocks > 1) {
+    // online estimate from the poses of the last fit_blocks blocks within the method's current
+    // layer (its curvature differs from the last one's), rotations between them from the robot
+    double layer_top = 0.0;
+    for (const ModelLayer& l : p_.layers) {
+      if (l.top_depth <= depth) layer_top = std::max(layer_top, l.top_depth);
+    }
+    span_.erase(span_.begin(), std::find_if(span_.begin(), span_.end(), [&](const TrackedPose& t) {
+                  return (t.p - entry_).dot(axis_) >= layer_top;
+                }));
+    const SpanFit fit = fit_span(span_);
+    if (fit.ok) {
+      rec.r_online = fit.curvature > 0.0 ? 1.0 / fit.curvature : kInf;
+      rec.online_used = p_.use_online && std::isfinite(rec.r_offline) &&
+                        fit.curvature_std < p_.fit_gate / rec.r_offline;
+      // fused as curvatures: a fit's curvature error is symmetric and unbiased, while its
+      // radius's is not. A near-straight fit would be a radius of metres and drag the filter
+      // there; as a curvature it is just a small number with its error.
+      if (rec.online_used) filter_.update(fit.curvature - 1.0 / rec.r_offline);
+    }
+    if (std::isfinite(rec.r_offline)) {
+      const double k_off = 1.0 / rec.r_offline;
+      rec.r_fused = 1.0 / std::clamp(k_off + filter_.error(), 0.1 * k_off, 1.0 / units::mm(10.0));
+    } else {
+      rec.r_fused = rec.r_offline;
+    }
+  } else if (static_cast<int>(samples_.size()) >= std::max(4, p_.window / 2)) {
+    // the paper's: the last `window` poses of the block (no rotation inside it)
     const size_t first = samples_.size() > static_cast<size_t>(p_.window)
                              ? samples_.size() - static_cast<size_t>(p_.window)
                              : 0;
@@ -512,9 +653,12 @@ void MoreiraAssistant::decide(const Measurements& m) {
                         fit.circle.curvature_std < p_.fit_gate / rec.r_offline;
     }
   }
-  if (rec.online_used) filter_.update(rec.r_online - rec.r_offline);
-  rec.r_fused = std::isfinite(rec.r_offline) ? std::max(filter_.fused(rec.r_offline), units::mm(10.0))
-                                             : rec.r_offline;
+  if (p_.fit_blocks <= 1) {
+    // the paper's fusion of radii (Fig. 5, seed 004)
+    if (rec.online_used) filter_.update(rec.r_online - rec.r_offline);
+    rec.r_fused = std::isfinite(rec.r_offline) ? std::max(filter_.fused(rec.r_offline), units::mm(10.0))
+                                               : rec.r_offline;
+  }
   history_.push_back(rec);
   last_radius_ = rec.r_fused;
   // the rotation pair minimising eq. (10) over the next two steps of one period each
@@ -570,6 +714,7 @@ Assistance MoreiraAssistant::update(const Measurements& m) {
                   m.tip_age * 1e3);
     a.warnings.push_back(buf);
     samples_.clear();
+    span_.clear();
     next_decision_ = std::max(next_decision_, m.time);
     return a;
   }
@@ -579,6 +724,11 @@ Assistance MoreiraAssistant::update(const Measurements& m) {
   if (!rotating && m.tip->time > last_em_time_ &&
       m.time - last_sample_time_ >= 1.0 / p_.tracking_rate - 1e-9) {
     samples_.push_back({m.tip->time, m.tip->position, m.tip->direction});
+    if ((m.tip->position - entry_).dot(axis_) > 0.0) {
+      span_.push_back({m.tip->position, tip_pose(samples_.back(), m.base_pose).r, m.insertion, m.rotation});
+      const size_t keep = static_cast<size_t>(std::max(1, p_.window * p_.fit_blocks));
+      if (span_.size() > keep) span_.erase(span_.begin(), span_.end() - static_cast<std::ptrdiff_t>(keep));
+    }
     last_sample_time_ = m.time;
     last_em_time_ = m.tip->time;
   }

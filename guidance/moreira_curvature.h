@@ -93,6 +93,41 @@ struct ArcFit {
 };
 ArcFit fit_arc(const std::vector<Eigen::Vector3d>& pts);
 
+/// One tracked tip pose of a multi-block fit, with the robot readings taken with it.
+struct TrackedPose {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();  // measured tip position [m]
+  Eigen::Matrix3d r = Eigen::Matrix3d::Identity();  // measured tip frame (see TipPose) [-]
+  double insertion = 0.0;  // insertion joint reading [m]
+  double roll = 0.0;       // axial rotation joint reading [rad]
+};
+
+/// The arc model fitted across blocks (see fit_span).
+struct SpanFit {
+  bool ok = false;             // false: too few poses, too short a span, or no convergence
+  double curvature = 0.0;      // signed: > 0 bends towards the bevel [1/m]
+  double curvature_std = 0.0;  // standard error from the residuals and the Jacobian [1/m]
+  double rms = 0.0;            // RMS distance of the poses to the fitted model [m]
+  double span = 0.0;           // insertion covered by the poses [m]
+  int iterations = 0;          // Levenberg-Marquardt iterations
+};
+
+/// An Acus extension of seed 004's online estimation. The paper fits a circle to one block of
+/// 30 poses (1.2 s, no rotation inside). At its 1 mm/s that is a 1.2 mm arc: its sagitta, about
+/// 2 µm for a 100 mm radius, is far below any tracker's noise, so such a fit cannot resolve the
+/// curvature (its curvature error exceeds the curvature). This fits one curvature to the poses
+/// of several blocks instead. The rotations between the blocks are known from the robot's roll
+/// readings, so the path is the model's chain of arcs, eq. (9), from pose to pose: at each pose
+/// the recorded roll change is applied and the insertion since the last pose is inserted, times
+/// a scale c (the tip's advance per unit of base insertion).
+///
+/// Unknowns, 7: the first pose's position (3), two small turns of its measured frame about its
+/// x and y axes (the roll comes from the robot), the signed curvature, and c. They are solved
+/// by Levenberg-Marquardt on the position residuals. The curvature's standard error comes from
+/// σ²(JᵀJ)⁻¹, with σ² the residual variance. It reduces to a circle fit when no rotation lies
+/// inside the span, and it stays well posed for a straight path: the curvature tends to 0 ± its
+/// error, while a radius would blow up.
+SpanFit fit_span(const std::vector<TrackedPose>& poses);
+
 // -------------------------------------------------------------------------------------------
 // [SECTION] fusion
 // -------------------------------------------------------------------------------------------
@@ -213,6 +248,8 @@ struct MoreiraParams {
   double kalman_r = 0.1;          // measurement noise covariance
   double fit_gate = 0.5;          // an online fit is fused only when its curvature's standard
                                   // error is below this fraction of the offline curvature
+  int fit_blocks = 1;             // blocks (periods) of poses per online fit: 1 is the paper's
+                                  // one-block PCA + circle fit, more uses fit_span (Acus)
   double stale_after = 0.25;      // no fresh tip for this long: the assistance is stale [s]
   bool use_online = true;         // false: the offline radius only (an ablation)
 };
@@ -261,6 +298,7 @@ class MoreiraAssistant final : public Assistant {
   bool planned_ = false;
   Eigen::Vector3d axis_ = -Eigen::Vector3d::UnitZ(), entry_ = Eigen::Vector3d::Zero();
   std::vector<Sample> samples_;        // resampled tip poses since the last rotation
+  std::vector<TrackedPose> span_;      // resampled poses of the last fit_blocks blocks
   double last_sample_time_ = -1e9;     // time of the last resampled pose [s]
   double last_em_time_ = -1e9;         // tracker time stamp of the last pose taken [s]
   double next_decision_ = 0.0;         // [s]

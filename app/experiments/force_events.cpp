@@ -12,13 +12,15 @@
 //   3. the method's own simulation (the scenario's layers off by the mismatch factors) is run
 //      along the same commanded trajectory; its force is compared with the measured one, the
 //      estimates of run 0 correct its layers (correct_materials), and it is rebuilt and run
-//      again, `corrections` times: the model's force error shrinks.
+//      again, `corrections` times; a trial that does not lower the force error is rejected
+//      and the next one takes half the step.
 
 #include "app/experiments/force_events.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <random>
 
@@ -114,6 +116,7 @@ Replay replay(const Recording& rec, const Scenario& s, const std::vector<sim::Ma
   guidance::ForceEventsParams params;
   params.period = s.model.solver.time_step;
   params.kalman.period = params.period;
+  params.min_friction_span = guidance::friction_span_for(s.model.interaction.constraint_distance);
   params.kalman.measurement_noise = std::max(encoder_noise, 1e-6);
   r.assistant = std::make_unique<guidance::ForceEventsAssistant>(params, layers);
   devices::ForceSensorParams ft;
@@ -204,6 +207,21 @@ double parameter_error(const std::vector<sim::Material>& model,
     }
   }
   return n ? std::sqrt(s / n) : 0.0;
+}
+
+// a + w (b − a) for the parameters correct_materials changes (w = 1: b)
+std::vector<sim::Material> blend_materials(const std::vector<sim::Material>& a,
+                                           const std::vector<sim::Material>& b, double w) {
+  std::vector<sim::Material> out = a;
+  for (size_t i = 0; i < out.size() && i < b.size(); ++i) {
+    auto mix = [w](double x, double y) { return x + w * (y - x); };
+    out[i].puncture_force = mix(a[i].puncture_force, b[i].puncture_force);
+    out[i].cutting_force = mix(a[i].cutting_force, b[i].cutting_force);
+    out[i].friction = mix(a[i].friction, b[i].friction);
+    // the modulus is corrected by a ratio: blended geometrically
+    out[i].young_modulus = a[i].young_modulus * std::pow(b[i].young_modulus / a[i].young_modulus, w);
+  }
+  return out;
 }
 
 }  // namespace
@@ -303,11 +321,18 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
                               static_cast<double>(missed_case) / runs});
     result.metrics.push_back({key + "_true_punctures", static_cast<double>(rec.punctures.size())});
 
-    // 3. the parametrisation of the method's own simulation, from run 0's estimates
+    // 3. the parametrisation of the method's own simulation, from run 0's estimates. Each trial
+    // corrects the best model so far; a trial whose force error against the measured force is
+    // not lower is rejected and the next trial takes half the step (a trust region: the
+    // estimator is biased where the friction rises in steps, so a full step can overshoot).
     const std::vector<double> measured = first->force;
-    std::vector<sim::Material> layers = model_layers;
+    std::vector<sim::Material> layers = model_layers, best = model_layers;
+    std::vector<guidance::LayerEstimate> best_estimates;
     std::vector<double> model_rms, param_err;
     std::vector<std::vector<double>> model_force;
+    std::vector<int> accepted;
+    std::vector<double> best_force;
+    double best_rms = std::numeric_limits<double>::infinity(), step = 1.0;
     for (int it = 0; it <= p.corrections; ++it) {
       Scenario ms = *s;
       ms.model.layers = layers;
@@ -318,13 +343,27 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       }
       // the model's own estimates: the same estimator on its (exact) force
       Replay mr = replay(mrec, ms, layers, 0, false, 0.0);
-      model_rms.push_back(rms_difference(mr.force, measured));
+      const double rms = rms_difference(mr.force, measured);
+      model_rms.push_back(rms);
       param_err.push_back(parameter_error(layers, truth_layers));
       model_force.push_back(mr.force);
+      if (rms < best_rms) {
+        best_rms = rms;
+        best = layers;
+        best_estimates = mr.assistant->estimates();
+        best_force = mr.force;
+        accepted.push_back(1);
+        step = 1.0;
+      } else {
+        accepted.push_back(0);
+        step *= 0.5;
+      }
       if (it == p.corrections) break;
-      guidance::correct_materials(first->assistant->estimates(), mr.assistant->estimates(),
-                                  layers);
+      std::vector<sim::Material> full = best;
+      guidance::correct_materials(first->assistant->estimates(), best_estimates, full);
+      layers = blend_materials(best, full, step);
     }
+    model_force.back() = best_force;  // the plots show the model the method keeps
     {
       // what run 0 estimated against the truth's layers (the corrected model's inputs)
       std::string line = cs.label + ": run 0 estimates (truth) per layer:";
@@ -349,10 +388,12 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       result.notes.push_back(line);
     }
     for (size_t it = 0; it < model_rms.size(); ++it) {
-      const std::string name = it == 0 ? "initial" : "corrected" + std::to_string(it);
+      const std::string name = it == 0 ? "initial" : "trial" + std::to_string(it);
       result.metrics.push_back({key + "_model_force_rms_" + name + "_n", model_rms[it]});
       result.metrics.push_back({key + "_model_parameter_rms_rel_error_" + name, param_err[it]});
+      if (it > 0) result.metrics.push_back({key + "_" + name + "_accepted", double(accepted[it])});
     }
+    result.metrics.push_back({key + "_model_force_rms_kept_n", best_rms});
 
     // plots of the case
     if (!p.out_dir.empty()) {
@@ -416,11 +457,15 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
         result.warnings.push_back(perr);
       }
     }
+    std::string trials;
+    for (size_t it = 1; it < model_rms.size(); ++it) {
+      trials += (it > 1 ? ", " : "") + fmt("%.3f N", model_rms[it]) + (accepted[it] ? " kept" : " rejected");
+    }
     result.notes.push_back(
         cs.label + ": " + std::to_string(rec.punctures.size()) + " true punctures; model force " +
         "RMS error against the measured force " + fmt("%.3f N", model_rms.front()) + " with the " +
-        "mismatched layers, " + fmt("%.3f N", model_rms.back()) + " after " +
-        std::to_string(p.corrections) + " correction(s) from the estimates");
+        "mismatched layers, " + fmt("%.3f N", best_rms) + " kept after " +
+        std::to_string(p.corrections) + " correction trial(s) from the estimates (" + trials + ")");
   }
   const auto [dm, ds] = mean_std(all_delays);
   result.metrics.push_back({"mean_delay_ms", dm});

@@ -36,7 +36,7 @@ struct ForceEventsProtocol {
   int runs = 10;                        // sensor-noise realisations per case
   uint64_t seed = 2;
   ForceEventsMismatch mismatch;
-  int corrections = 2;                  // rebuilds of the model simulation from the estimates
+  int corrections = 3;                  // trials of corrected model simulations (see .cpp)
   double encoder_noise = 1e-5;          // insertion joint reading noise (std) [m]
   std::string out_dir;                  // plots; empty: none
 };

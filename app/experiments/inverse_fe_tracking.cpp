@@ -87,17 +87,22 @@ std::optional<guidance::PolylinePath> make_plan(const Scenario& model_scenario,
   const double h = sim.model().solver.time_step;
   const int steps = static_cast<int>(std::ceil(duration(model_scenario) / h));
   std::vector<Eigen::Vector3d> pts;
+  std::vector<double> times;  // when the model's tip was there: the plan is a trajectory
   auto tip = [&] { return Eigen::Vector3d(sim.state().needle.x.col(sim.state().needle.x.cols() - 1)); };
   pts.push_back(tip());
+  times.push_back(0.0);
   for (int k = 1; k <= steps; ++k) {
     sim.step({reference_base(model_scenario, k * h)});
     if (sim.paused()) {
       if (error) *error = "planning model stopped: " + sim.last_report().problem;
       return std::nullopt;
     }
-    if ((tip() - pts.back()).norm() >= 0.5e-3) pts.push_back(tip());
+    if ((tip() - pts.back()).norm() >= 0.5e-3 || k == steps) {
+      pts.push_back(tip());
+      times.push_back(k * h);
+    }
   }
-  return guidance::PolylinePath(std::move(pts));
+  return guidance::PolylinePath(std::move(pts), std::move(times));
 }
 
 RunResult run_once(const Scenario& truth, const Scenario& model_scenario,

@@ -74,6 +74,7 @@ MoreiraParams moreira_params(const Scenario& s) {
   p.kalman_q = m.kalman_q;
   p.kalman_r = m.kalman_r;
   p.fit_gate = m.fit_gate;
+  p.fit_blocks = m.fit_blocks;
   return p;
 }
 
@@ -362,7 +363,8 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       "scored from the truth tip path (min clearance in the note)",
       "online fits are fused only when their curvature's standard error is below fit_gate × "
       "the offline curvature (the paper fuses every block; with 0.1 mm tracker noise a 6 mm block rarely "
-      "determines a 100 mm radius, so most are gated out: 'fits fused' in the note)",
+      "determines a 100 mm radius, so most are gated out: 'fits fused' in the note). [moreira] "
+      "fit_blocks > 1 fits one curvature across several blocks instead (an Acus extension, see the README)",
       "runs of a case differ in the tracker and force-sensor noise streams (seeded), not in the "
       "phantom",
   };

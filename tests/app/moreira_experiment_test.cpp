@@ -44,6 +44,7 @@ target_amplitude_mm = 2
 target_frequency_hz = 0.5
 period_s = 1.2
 window = 30
+fit_blocks = 3
 max_roll_speed_deg_s = 360
 )",
                                         "x.toml");
@@ -62,6 +63,7 @@ max_roll_speed_deg_s = 360
   ASSERT_EQ(p.layers.size(), 2u);
   EXPECT_DOUBLE_EQ(p.layers[1].young_modulus, 75e3);
   EXPECT_EQ(p.window, 30);
+  EXPECT_EQ(p.fit_blocks, 3);
   EXPECT_FALSE(parse_scenario(kBase, "x.toml").scenario->moreira.present);
 }
 
@@ -71,7 +73,7 @@ TEST(MoreiraScenario, BadKeysNameFileLineAndKey) {
             "x.toml:12: unknown key 'moreira.windw' (expected one of: model_layer_top_mm, "
             "model_young_modulus_kpa, obstacle_mm, obstacle_radius_mm, clearance_mm, "
             "target_amplitude_mm, target_frequency_hz, period_s, tracking_rate_hz, window, "
-            "kalman_q, kalman_r, fit_gate, max_roll_speed_deg_s)");
+            "kalman_q, kalman_r, fit_gate, fit_blocks, max_roll_speed_deg_s)");
   EXPECT_EQ(error_of(kBase + "[moreira]\nmodel_layer_top_mm = [0, 20]\n"
                              "model_young_modulus_kpa = [25]\n"),
             "x.toml:11: moreira.model_young_modulus_kpa must have one value per "
@@ -90,6 +92,9 @@ TEST(MoreiraScenario, BadKeysNameFileLineAndKey) {
   EXPECT_EQ(error_of(kBase + "[moreira]\nmodel_layer_top_mm = [0]\nmodel_young_modulus_kpa = [25]\n"
                              "window = 2\n"),
             "x.toml:12: moreira.window must be >= 4 and <= 10000, got 2");
+  EXPECT_EQ(error_of(kBase + "[moreira]\nmodel_layer_top_mm = [0]\nmodel_young_modulus_kpa = [25]\n"
+                             "fit_blocks = 0\n"),
+            "x.toml:12: moreira.fit_blocks must be >= 1 and <= 100, got 0");
 }
 
 TEST(MoreiraScenario, BadFileExitsWithCodeTwoAndTheMessage) {

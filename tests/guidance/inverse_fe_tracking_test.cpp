@@ -31,6 +31,24 @@ TEST(PolylinePath, ArcLengthPointTangentAndClosest) {
   EXPECT_FALSE(PolylinePath({{1, 1, 1}}).valid());
 }
 
+TEST(InverseFe, TimedPathGivesTheArcDueAtEachTime) {
+  // a trajectory that goes out 3, comes back 1 (a bounce, as a dynamic tip does at a
+  // puncture) and goes on 4: the arc due follows the times, not a uniform speed
+  PolylinePath p({{0, 0, 0}, {3, 0, 0}, {2, 0, 0}, {2, 4, 0}}, {0.0, 1.0, 1.5, 3.5});
+  ASSERT_TRUE(p.valid());
+  ASSERT_TRUE(p.timed());
+  EXPECT_DOUBLE_EQ(p.length(), 8.0);
+  EXPECT_DOUBLE_EQ(p.arc_at_time(-1.0), 0.0);
+  EXPECT_DOUBLE_EQ(p.arc_at_time(0.5), 1.5);
+  EXPECT_DOUBLE_EQ(p.arc_at_time(1.25), 3.5);  // half way back: at x = 2.5
+  EXPECT_TRUE(p.point_at(p.arc_at_time(1.25)).isApprox(Eigen::Vector3d(2.5, 0, 0)));
+  EXPECT_DOUBLE_EQ(p.arc_at_time(2.5), 6.0);
+  EXPECT_DOUBLE_EQ(p.arc_at_time(9.0), 8.0);
+  EXPECT_FALSE(PolylinePath({{0, 0, 0}, {1, 0, 0}}).timed());
+  EXPECT_FALSE(PolylinePath({{0, 0, 0}, {1, 0, 0}}, {0.0}).valid()) << "one time for two points";
+  EXPECT_FALSE(PolylinePath({{0, 0, 0}, {1, 0, 0}}, {1.0, 0.5}).valid()) << "time runs back";
+}
+
 TEST(InverseFe, DampedLeastSquaresSolvesAndRegularises) {
   // J = diag(2, 1, 0.5, 1, 1, 0): with μ → 0 each solvable component is −E/J; the singular
   // direction gets no motion

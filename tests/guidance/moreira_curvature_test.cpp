@@ -126,6 +126,85 @@ TEST(MoreiraFit, CircleFitRecoversAKnownArcFromNoisySamples) {
   EXPECT_LT(l.rms, 1e-12);
 }
 
+// Poses along the model's chain of arcs (radius r, 0.2 mm per pose, a half turn after pose 30
+// and a quarter turn after pose 60), with N(0, sigma) on every coordinate.
+std::vector<TrackedPose> chain_of_arcs(double r, double sigma, uint64_t seed, int n = 90) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, sigma);
+  TipPose t;
+  t.p = Eigen::Vector3d(0.002, -0.001, -0.01);
+  t.r = pose_from_z_axis(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.1, 0.05, -1.0).normalized()).linear();
+  std::vector<TrackedPose> out;
+  double roll = 0.3, q = 0.02;
+  for (int i = 0; i < n; ++i) {
+    double alpha = 0.0;
+    if (i == 30) alpha = kPi;
+    if (i == 60) alpha = kPi / 2;
+    if (i > 0) {
+      roll += alpha;
+      t = predict(t, alpha, 2e-4, r);
+      q += 2e-4 / 0.95;  // the tip advances 0.95 of the base's insertion (c = 0.95)
+    }
+    TrackedPose p;
+    p.p = t.p + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    p.r = t.r;  // the measured frame: axis and roll exact, the fit turns it slightly
+    p.insertion = q;
+    p.roll = roll;
+    out.push_back(p);
+  }
+  return out;
+}
+
+TEST(MoreiraFit, SpanFitIsExactOnNoiseFreeArcsAcrossRotations) {
+  const SpanFit f = fit_span(chain_of_arcs(0.1, 0.0, 1));
+  ASSERT_TRUE(f.ok);
+  EXPECT_NEAR(f.curvature, 10.0, 1e-4);  // 1 / 0.1 m
+  EXPECT_LT(f.rms, 1e-8);
+  EXPECT_NEAR(f.span, 89 * 2e-4 / 0.95, 1e-12);
+}
+
+TEST(MoreiraFit, SpanFitResolvesTheCurvatureWhereOneBlockCannot) {
+  // the experiment's setting: 0.1 mm tracker noise, 0.2 mm between poses (5 mm/s at 25 Hz)
+  const double sigma = 1e-4, kappa = 1.0 / 0.1;
+  std::vector<double> est, std_pred, block_std;
+  for (uint64_t seed = 1; seed <= 200; ++seed) {
+    const std::vector<TrackedPose> poses = chain_of_arcs(0.1, sigma, seed);
+    const SpanFit f = fit_span(poses);
+    ASSERT_TRUE(f.ok) << seed;
+    est.push_back(f.curvature);
+    std_pred.push_back(f.curvature_std);
+    // the paper's one block: the last 30 poses (no rotation inside), PCA + circle
+    std::vector<Eigen::Vector3d> block;
+    for (size_t i = 60; i < poses.size(); ++i) block.push_back(poses[i].p);
+    block_std.push_back(fit_arc(block).circle.curvature_std);
+  }
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0.0;
+    for (double x : v) s += x;
+    return s / static_cast<double>(v.size());
+  };
+  const double m = mean(est);
+  double var = 0.0;
+  for (double x : est) var += (x - m) * (x - m);
+  const double sd = std::sqrt(var / static_cast<double>(est.size() - 1));
+  // unbiased within the standard error of the mean of 200 fits (3 sigma), and the reported
+  // standard error matches the scatter of the estimates within 25%
+  EXPECT_NEAR(m, kappa, 3.0 * sd / std::sqrt(200.0));
+  EXPECT_NEAR(mean(std_pred) / sd, 1.0, 0.25) << "predicted " << mean(std_pred) << " seen " << sd;
+  // resolvable: the error is a fraction of the curvature (below the assistant's gate of one
+  // half); one 6 mm block's curvature error is larger than the curvature itself
+  EXPECT_LT(sd, 0.3 * kappa);
+  EXPECT_GT(mean(block_std), kappa);
+}
+
+TEST(MoreiraFit, SpanFitOfAStraightPathIsZeroWithinItsError) {
+  const SpanFit f = fit_span(chain_of_arcs(std::numeric_limits<double>::infinity(), 1e-4, 3));
+  ASSERT_TRUE(f.ok);
+  EXPECT_LT(std::abs(f.curvature), 3.0 * f.curvature_std);
+  EXPECT_FALSE(fit_span(std::vector<TrackedPose>(5)).ok) << "too few poses";
+  EXPECT_FALSE(fit_span(std::vector<TrackedPose>(40)).ok) << "no insertion";
+}
+
 TEST(MoreiraFusion, SteadyStateGainMatchesTheClosedForm) {
   // Kalata's α-β gains for Q = 0.01, R = 0.1 (λ = √0.1), by hand: α = 0.5462108, β = 0.2130233
   const Eigen::Vector2d closed = steady_state_gain(0.01, 0.1);
@@ -226,7 +305,7 @@ TEST(MoreiraPath, UnreachableTargetWarnsAndPlansTheNearestReachablePoint) {
 // instantly and inserts at constant speed.
 struct ArcWorld {
   TipPose truth;
-  double roll = 0.0, time = 0.0, last_sample = -1.0;
+  double roll = 0.0, time = 0.0, last_sample = -1.0, inserted = 0.0;
   std::optional<devices::EmSample> sample;
   std::mt19937_64 rng{5};
   double sigma = 1e-4;
@@ -249,10 +328,15 @@ struct ArcWorld {
     m.tip_age = sample ? time - sample->time : 0.0;
     m.base_pose.linear() = truth.r;
     m.rotation = roll;
+    m.insertion = inserted;
     m.entry_point = Eigen::Vector3d::Zero();
     m.insertion_direction = -Eigen::Vector3d::UnitZ();
     m.target = target;
     return m;
+  }
+  void insert(double step, double radius) {
+    truth = predict(truth, 0.0, step, radius);
+    inserted += step;
   }
 };
 
@@ -274,7 +358,7 @@ TEST(MoreiraAssistant, SteersAMismatchedArcWorldOntoTheTarget) {
     if (last.remaining_depth <= 0.0) break;
     w.truth.r = w.truth.r * Eigen::AngleAxisd(last.suggestion.rotation, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     w.roll += last.suggestion.rotation;
-    w.truth = predict(w.truth, 0.0, p.insertion_speed * h, r_true);
+    w.insert(p.insertion_speed * h, r_true);
     w.time += h;
   }
   EXPECT_LE(last.remaining_depth, 0.0);
@@ -301,7 +385,7 @@ TEST(MoreiraAssistant, OnlineFitPullsTheRadiusTowardsTheTruth) {
     if (s.remaining_depth <= 0.0) break;
     w.truth.r = w.truth.r * Eigen::AngleAxisd(s.suggestion.rotation, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     w.roll += s.suggestion.rotation;
-    w.truth = predict(w.truth, 0.0, p.insertion_speed * 0.01, 0.11);
+    w.insert(p.insertion_speed * 0.01, 0.11);
     w.time += 0.01;
   }
   const auto& h = a.curvature_history();
@@ -312,6 +396,44 @@ TEST(MoreiraAssistant, OnlineFitPullsTheRadiusTowardsTheTruth) {
   EXPECT_NEAR(h.back().r_offline, 0.1512544, 1e-6);
   EXPECT_LT(std::abs(h.back().r_fused - 0.11), 0.25 * std::abs(h.back().r_offline - 0.11))
       << h.back().r_fused;
+}
+
+// The experiment's setting (5 mm/s, 1.2 s periods, 30-pose blocks, 0.1 mm noise) on an arc
+// world whose radius is 110 mm while the method's model says 151 mm; returns the history.
+std::vector<CurvatureRecord> protocol_run(int fit_blocks) {
+  MoreiraParams p;
+  p.layers = {ModelLayer{0.0, 25e3}};
+  p.insertion_speed = 5e-3;
+  p.fit_blocks = fit_blocks;
+  MoreiraAssistant a(p);
+  ArcWorld w;
+  w.truth.r = pose_from_z_axis(Eigen::Vector3d::Zero(), -Eigen::Vector3d::UnitZ()).linear();
+  const Eigen::Vector3d target(0.006, 0.0, -0.09);
+  for (int i = 0; i < 4000; ++i) {
+    const Assistance s = a.update(w.measure(target));
+    if (s.remaining_depth <= 0.0) break;
+    w.truth.r = w.truth.r * Eigen::AngleAxisd(s.suggestion.rotation, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    w.roll += s.suggestion.rotation;
+    w.insert(p.insertion_speed * 0.01, 0.11);
+    w.time += 0.01;
+  }
+  return a.curvature_history();
+}
+
+TEST(MoreiraAssistant, MultiBlockFitsAreFusedAtTheProtocolsSetting) {
+  const std::vector<CurvatureRecord> paper = protocol_run(1), ours = protocol_run(3);
+  int used_paper = 0, used_ours = 0;
+  for (const auto& c : paper) used_paper += c.online_used ? 1 : 0;
+  for (const auto& c : ours) used_ours += c.online_used ? 1 : 0;
+  EXPECT_EQ(used_paper, 0) << "one 6 mm block cannot resolve a 110 mm radius at 0.1 mm noise";
+  ASSERT_GE(ours.size(), 10u);
+  EXPECT_GE(used_ours, static_cast<int>(ours.size()) / 2);
+  // over the second half of the insertion the fused radius is closer to the truth than the
+  // offline one: its mean error at most half the offline error (seen: 13 mm against 41 mm)
+  double err = 0.0;
+  int n = 0;
+  for (size_t i = ours.size() / 2; i < ours.size(); ++i, ++n) err += std::abs(ours[i].r_fused - 0.11);
+  EXPECT_LT(err / n, 0.5 * std::abs(ours.back().r_offline - 0.11)) << err / n;
 }
 
 TEST(MoreiraAssistant, TrackerDropoutMarksTheAssistanceStale) {
@@ -325,7 +447,7 @@ TEST(MoreiraAssistant, TrackerDropoutMarksTheAssistanceStale) {
     const Assistance s = a.update(w.measure(target));
     EXPECT_FALSE(s.stale);
     EXPECT_TRUE(s.suggestion.any);
-    w.truth = predict(w.truth, 0.0, 5e-5, 0.1);
+    w.insert(5e-5, 0.1);
     w.time += 0.01;
   }
   w.dropout = true;
