@@ -20,6 +20,8 @@ add_library(acus_devices
   teleop_slave.cpp
   ct_scanner.cpp
   ct_export.cpp
+  ultrasound.cpp
 )
 target_link_libraries(acus_devices PUBLIC acus_sim Threads::Threads)
 target_link_libraries(acus_devices PRIVATE acus::gdcm)  # devices/ct_export.cpp
+target_link_libraries(acus_devices PRIVATE acus::opencv)  # devices/ultrasound.cpp

@@ -9,5 +9,7 @@ add_library(acus_guidance
   ct_registration.cpp
   ct_needle.cpp
   cem_planning.cpp
+  us_tip_detection.cpp
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)
+target_link_libraries(acus_guidance PRIVATE acus::opencv)  # guidance/us_tip_detection.cpp
