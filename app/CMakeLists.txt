@@ -32,6 +32,7 @@ add_library(acus_app_core
   experiments/dorileo_steering.cpp
   experiments/moreira_curvature.cpp
   ct_command.cpp
+  us_command.cpp
   experiments/cem_planning.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -8,6 +8,7 @@
 
 #include "app/commands.h"
 #include "app/ct_command.h"
+#include "app/us_command.h"
 #include "app/experiment.h"
 #include "app/replay_commands.h"
 #include "app/teleop_commands.h"
@@ -151,6 +152,13 @@ int main(int argc, char** argv) {
   ct_cmd->add_option("--seconds", ct.seconds, "Simulated time before the scan [s]")->check(CLI::Range(0.0, 3600.0));
   ct_cmd->add_option("--voxel-mm", ct.voxel_mm, "Voxel edge [mm] (default: the scenario's, 0.46)");
 
+  UsOptions us;  // issue 8: simulated ultrasound and tip detection (app/us_command.h)
+  auto* us_cmd = cli.add_subcommand(
+      "us", "Run the scenario with the simulated ultrasound probe: tip detection error and a B-mode PNG");
+  us_cmd->add_option("scenario", us.scenario, "Scenario file (TOML)")->required()->check(CLI::Validator(existing_file, "FILE"));
+  us_cmd->add_option("--seconds", us.seconds, "Simulated time [s]")->check(CLI::Range(0.0, 3600.0));
+  us_cmd->add_option("--out", us.out, "PNG of the last frame with the detection drawn");
+
   try {
     cli.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -176,6 +184,7 @@ int main(int argc, char** argv) {
   if (*bench_cmd) return cmd_bench(bench);
   if (*mesh_cmd) return cmd_mesh(mesh);
   if (*ct_cmd) return cmd_ct(ct);
+  if (*us_cmd) return cmd_us(us);
   if (*master_cmd) return cmd_master(master);
   if (*slave_cmd) return cmd_slave(slave);
   if (*replay_cmd) return cmd_replay(replay);

@@ -634,7 +634,7 @@ void read_generator(const Reader& t, const Eigen::Vector3d& size_mm, sim::BoxPha
 void read_layer(const Reader& t, sim::Material& m, double& thickness_mm, bool need_thickness) {
   t.allow_only({"name", "thickness_mm", "young_modulus_kpa", "poisson_ratio", "density_kg_m3",
                 "rayleigh_mass", "rayleigh_stiffness", "puncture_force_n", "cutting_force_n",
-                "friction_n_per_mm", "rigid", "hu"});
+                "friction_n_per_mm", "rigid", "hu", "echogenicity"});
   t.get_string("name", m.name, true, Need::Required);
   t.get_number("thickness_mm", thickness_mm, 1.0, Range::above(0),
                need_thickness ? Need::Required : Need::Optional);
@@ -753,6 +753,10 @@ void read_phantom(const Reader& t, Scenario& s) {
     s.ct.layer_hu.resize(layers.size());  // the layer's CT number (devices/ct_scanner.h)
     s.ct.layer_hu[i] = devices::default_layer_hu(m.layers[i]);
     layers[i].get_number("hu", s.ct.layer_hu[i], 1.0, Range::at_least(-1000).at_most(30000));
+    s.ultrasound.layer_echogenicity.resize(layers.size());  // devices/ultrasound.h
+    s.ultrasound.layer_echogenicity[i] = devices::default_layer_echogenicity(m.layers[i]);
+    layers[i].get_number("echogenicity", s.ultrasound.layer_echogenicity[i], 1.0,
+                         Range::at_least(0).at_most(10));
     if (t.checker().failed()) return;
     for (std::size_t j = 0; j < i; ++j) {
       if (m.layers[j].name == m.layers[i].name) {
@@ -964,6 +968,55 @@ void read_ct(const Reader& t, devices::CtScannerParams& ct, const std::vector<Po
   t.get_number("psf_mm", ct.psf_sigma, units::kMm, Range::at_least(0).at_most(10));
   t.get_number("noise_hu", ct.noise_sigma, 1.0, Range::at_least(0).at_most(10000));
   t.get_integer("seed", ct.seed, Range::at_least(0));
+}
+
+// [devices.ultrasound]: the simulated B-mode probe (devices/ultrasound.h;
+// assets/scenarios/README.md). `axis` is the insertion direction of [procedure] (unit).
+void read_ultrasound(const Reader& t, devices::UltrasoundParams& us, const Eigen::Vector3d& axis) {
+  t.allow_only({"rate_hz", "pixel_mm", "width_mm", "depth_mm", "beam_direction", "standoff_mm",
+                "follow_tip", "lag_mm", "plane_mm", "placement_noise_mm", "slice_thickness_mm", "psf_axial_mm",
+                "psf_lateral_mm", "needle_echogenicity", "reverberations", "reverberation_decay",
+                "attenuation_db_cm", "speckle", "noise_gray", "seed"});
+  t.get_number("rate_hz", us.rate, 1.0, Range::above(0).at_most(1000));
+  t.get_number("pixel_mm", us.pixel_size, units::kMm, Range::at_least(0.01).at_most(5));
+  t.get_number("width_mm", us.width, units::kMm, Range::above(0).at_most(300));
+  t.get_number("depth_mm", us.depth, units::kMm, Range::above(0).at_most(300));
+  if (!t.checker().failed() && (us.width < us.pixel_size || us.depth < us.pixel_size)) {
+    t.fail(t.has("pixel_mm") ? "pixel_mm" : us.width < us.pixel_size ? "width_mm" : "depth_mm",
+           "must leave at least one pixel across the image (width_mm and depth_mm >= pixel_mm)");
+  }
+  if (!t.checker().failed() && (us.width / us.pixel_size) * (us.depth / us.pixel_size) > 16e6) {
+    t.fail("pixel_mm", "gives more than 16 million pixels for width_mm x depth_mm; use larger pixels");
+  }
+  Eigen::Vector3d b;
+  if (t.get_direction("beam_direction", b)) {
+    if ((b - b.dot(axis) * axis).norm() < 1e-3) {
+      t.fail("beam_direction", "must not be parallel to procedure.direction (the beam looks across "
+                               "the needle)");
+    }
+    us.beam_direction = b;
+  }
+  double standoff = 0.0;
+  if (t.get_number("standoff_mm", standoff, units::kMm, Range::at_least(0).at_most(500))) {
+    us.standoff = standoff;
+  }
+  t.get_bool("follow_tip", us.follow_tip);
+  t.get_number("lag_mm", us.lag, units::kMm, Range::at_least(-20).at_most(20));
+  if (t.has("plane_mm") && us.follow_tip) {
+    t.fail("plane_mm", "is used only with follow_tip = false (the plane follows the tip)");
+  }
+  t.get_number("plane_mm", us.plane_position, units::kMm, Range::at_least(-1000).at_most(1000));
+  t.get_number("placement_noise_mm", us.placement_noise, units::kMm, Range::at_least(0).at_most(10));
+  t.get_number("slice_thickness_mm", us.slice_thickness, units::kMm, Range::above(0).at_most(20));
+  t.get_number("psf_axial_mm", us.psf_axial, units::kMm, Range::at_least(0).at_most(5));
+  t.get_number("psf_lateral_mm", us.psf_lateral, units::kMm, Range::at_least(0).at_most(5));
+  t.get_number("needle_echogenicity", us.needle_echogenicity, 1.0, Range::at_least(0).at_most(100));
+  t.get_integer("reverberations", us.reverberations, Range::at_least(0).at_most(50));
+  t.get_number("reverberation_decay", us.reverberation_decay, 1.0, Range::at_least(0).at_most(1));
+  t.get_number("attenuation_db_cm", us.attenuation, 1.0, Range::at_least(0).at_most(100));
+  t.get_bool("speckle", us.speckle);
+  t.get_number("noise_gray", us.noise, 1.0, Range::at_least(0).at_most(255));
+  t.get_integer("seed", us.seed, Range::at_least(0));
 }
 
 void read_force_sensor(const Reader& t, devices::ForceSensorParams& fs) {
@@ -1194,13 +1247,24 @@ void read_scenario(const Reader& root, Scenario& s) {
   if (const auto t = root.table("moreira")) read_moreira(*t, s.moreira);
   if (const auto t = root.table("assistant")) read_assistant(*t, s.assistant);
   if (const auto devices = root.table("devices")) {
-    devices->allow_only({"em_tracker", "force_sensor", "ct"});
+    devices->allow_only({"em_tracker", "force_sensor", "ct", "ultrasound"});
     if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);
     if (const auto t = devices->table("force_sensor")) read_force_sensor(*t, s.force_sensor);
     if (const auto t = devices->table("ct")) read_ct(*t, s.ct, s.em_tracker.references);
+    if (const auto t = devices->table("ultrasound")) {
+      read_ultrasound(*t, s.ultrasound, s.procedure.direction.normalized());
+    }
   }
   if (s.ct.holders.empty()) s.ct.holders = devices::marker_holders(s.em_tracker.references);
   s.ct.needle_bevel_angle = s.model.needle.bevel_angle;  // the CT images the scenario's needle
+  s.ultrasound.axis_origin = s.procedure.entry_point;      // the probe follows the insertion axis
+  s.ultrasound.axis = s.procedure.direction.normalized();
+  {
+    // the default beam (+y) across an axis along y: look along +x instead
+    const Eigen::Vector3d& n = s.ultrasound.axis;
+    const Eigen::Vector3d& b = s.ultrasound.beam_direction;
+    if ((b - b.dot(n) * n).norm() < 1e-3) s.ultrasound.beam_direction = Eigen::Vector3d::UnitX();
+  }
   const std::optional<Reader> teleop = root.table("teleop");
   if (teleop) read_teleop(*teleop, s.teleop);
   check_device_rate(teleop, s, root.checker());

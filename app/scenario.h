@@ -13,6 +13,7 @@
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
 #include "devices/haptic_master.h"
+#include "devices/ultrasound.h"
 #include "sim/model.h"
 
 namespace acus::app {
@@ -112,6 +113,8 @@ struct Scenario {
   devices::EmTrackerParams em_tracker;
   devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
   devices::CtScannerParams ct;      // [devices.ct] and each layer's `hu` (issue 8)
+  devices::UltrasoundParams ultrasound;  // [devices.ultrasound] and each layer's
+                                         // `echogenicity` (issue 8); the axis from [procedure]
   TeleopParams teleop;              // [teleop]
   AssistantSettings assistant;      // [assistant]
   std::string text;                 // the file's text (recordings carry it)

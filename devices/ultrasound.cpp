@@ -94,7 +94,7 @@ Eigen::Vector2d world_to_pixel(const UltrasoundFrame& f, const Eigen::Vector3d& 
 }
 
 UltrasoundProbe::UltrasoundProbe(const UltrasoundParams& params)
-    : params_(params), rng_(params.seed) {}
+    : params_(params), rng_(params.seed), placement_rng_(params.seed ^ 0x9E3779B97F4A7C15ULL) {}
 
 Pose UltrasoundProbe::probe_pose(const sim::Snapshot& world) const {
   const UltrasoundParams& p = params_;
@@ -128,6 +128,9 @@ UltrasoundFrame UltrasoundProbe::render(const sim::Snapshot& world) {
   UltrasoundFrame f;
   f.time = world.time;
   f.probe = probe_pose(world);
+  // the robot's error along the axis (its own stream: the speckle does not depend on it)
+  const double placement = p.placement_noise * gauss_(placement_rng_);
+  f.probe.translation() += placement * f.probe.linear().col(2);
   f.lag = p.follow_tip ? p.lag : 0.0;
   f.width = p.width;
   f.depth = p.depth;
@@ -292,7 +295,7 @@ UltrasoundFrame UltrasoundProbe::render(const sim::Snapshot& world) {
     const float* ns = noise.ptr<float>(rr);
     uint8_t* out = &f.image.gray[static_cast<size_t>(rr) * cols];
     for (int cc = 0; cc < cols; ++cc) {
-      const float amp = (e[cc] * s[cc] + e_needle * nd[cc]) * att;
+      const float amp = (e[cc] * s[cc] + (e[cc] > 0.0f ? e_needle * nd[cc] : 0.0f)) * att;
       const float v = 255.0f * amp + ns[cc];
       out[cc] = static_cast<uint8_t>(std::clamp(std::lround(v), 0L, 255L));
     }

@@ -16,8 +16,9 @@
 // tip along n at every frame: it cuts the full shaft just behind the bevel, so the needle's
 // cross-section is a whole disc, and a detector adds `lag` along n to its in-plane point (the
 // seed's robot moves the transducer with the insertion velocity corrected by the tip's
-// velocity; we take its tracking as perfect, so the out-of-plane error comes only from the
-// needle's tilt). Without `follow_tip` the plane stays at `plane_position` along the axis from
+// velocity; its positioning error along n is `placement_noise`, Gaussian per frame, which the
+// tracker does not know: the out-of-plane error comes from it and from the needle's tilt).
+// Without `follow_tip` the plane stays at `plane_position` along the axis from
 // `axis_origin`. The needle leaves the image when the plane is more than a few slice
 // thicknesses ahead of the tip (nothing crosses it), or when the needle crosses the plane
 // outside the field of view; a detector then finds nothing.
@@ -31,7 +32,8 @@
 //            mean 1 and standard deviation √(4/π − 1) ≈ 0.523 whatever the PSF; a(d) the
 //            residual round-trip attenuation after time-gain compensation,
 //            10^(−attenuation × d / 20) with d the image depth;
-//   needle   a specular reflector: the needle's cross-section (discs of its radius around the
+//   needle   a specular reflector, seen only where it lies in tissue (no coupling through air):
+//            the needle's cross-section (discs of its radius around the
 //            points where its axis crosses the elevation beam, weighted by the Gaussian
 //            elevation profile of FWHM `slice_thickness`), blurred by the PSF, × E_needle × a(d),
 //            plus `reverberations` copies each one needle diameter deeper and `reverberation_
@@ -69,6 +71,8 @@ struct UltrasoundParams {
   bool follow_tip = true;          // the plane follows the tip (else it stays at plane_position)
   double lag = 0.5e-3;             // plane this far behind the tip along n when following [m]
   double plane_position = 0.0;     // plane position along n from axis_origin, not following [m]
+  double placement_noise = 0.2e-3; // the probe robot's positioning error along n, standard
+                                   // deviation per frame, unknown to the tracker [m]
   double slice_thickness = 1.0e-3; // elevational beam width, FWHM [m]
   double psf_axial = 0.1e-3;       // PSF standard deviation along the beam [m]
   double psf_lateral = 0.2e-3;     // PSF standard deviation across the beam [m]
@@ -139,7 +143,9 @@ class UltrasoundProbe {
 
  private:
   UltrasoundParams params_;
-  std::mt19937_64 rng_;
+  std::mt19937_64 rng_;            // speckle and noise (one draw per frame)
+  std::mt19937_64 placement_rng_;  // placement errors
+  std::normal_distribution<double> gauss_{0.0, 1.0};  // with placement_rng_ only
   double next_time_ = 0.0;
 };
 

@@ -59,6 +59,7 @@ UltrasoundParams ideal_params() {
   p.noise = 0.0;
   p.attenuation = 0.0;
   p.reverberations = 0;
+  p.placement_noise = 0.0;
   p.layer_echogenicity = {0.1, 0.32};
   return p;
 }
@@ -179,6 +180,25 @@ TEST(Ultrasound, FramesComeAtTheFrameRateAndAPlaneAheadOfTheTipShowsNoNeedle) {
   EXPECT_EQ(check_ultrasound(p), "");  // these settings pass...
   p.beam_direction = p.axis;           // ...this does not
   EXPECT_NE(check_ultrasound(p).find("parallel"), std::string::npos);
+}
+
+TEST(Ultrasound, ThePlacementErrorAlongTheAxisHasTheConfiguredStandardDeviation) {
+  UltrasoundParams p = ideal_params();
+  p.width = p.depth = 1 * kMm;  // 10 x 10 pixels: only the pose matters here
+  p.placement_noise = 0.3 * kMm;
+  UltrasoundProbe probe(p);
+  const sim::Snapshot s = scene(0, 0, -6 * kMm);
+  const double nominal = -5.5 * kMm;  // the plane 0.5 mm behind the tip
+  double sum = 0.0, sum2 = 0.0;
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    const double e = probe.render(s).probe.translation().z() - nominal;
+    sum += e;
+    sum2 += e * e;
+  }
+  // Gaussian: the sample mean within 3 σ/√n = 0.02 mm of 0, the sample std within ~5 %
+  EXPECT_NEAR(sum / n, 0.0, 0.02 * kMm);
+  EXPECT_NEAR(std::sqrt(sum2 / n) / (0.3 * kMm), 1.0, 0.05);
 }
 
 }  // namespace

@@ -50,6 +50,7 @@ devices::UltrasoundParams probe_params() {
   p.width = 20 * kMm;
   p.depth = 20 * kMm;
   p.seed = 11;
+  p.placement_noise = 0.0;  // the detector's error alone (the probe robot's is tested apart)
   return p;
 }
 
