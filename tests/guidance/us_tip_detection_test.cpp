@@ -118,6 +118,9 @@ TEST(UsTipDetection, NotFoundWhenTheNeedleIsOutOfThePlaneOrTheField) {
   const devices::UltrasoundFrame h = probe.render(scene(6 * kMm, 0, -5 * kMm, 0.0));
   EXPECT_FALSE(h.truth.needle_crosses);
   EXPECT_EQ(detect_us_tip(h).status, UsTipStatus::kNotFound);
+  // following, but the tip still above the phantom (no acoustic coupling in air)
+  const devices::UltrasoundFrame a = probe.render(scene(0, 0, 2 * kMm, 0.0));
+  EXPECT_EQ(detect_us_tip(a).status, UsTipStatus::kNotFound);
   UsTipErrorStats stats;
   stats.add(detect_us_tip(h), Eigen::Vector3d::Zero());
   EXPECT_EQ(stats.not_found, 1);
