@@ -27,6 +27,8 @@ struct ExperimentOptions {
   bool json = false;      // print JSON instead of the markdown table
   std::string out_dir;    // where plots go (PNG); empty: no plots
   bool list = false;      // list the experiments instead of running one
+  std::string tracker;    // moreira-curvature: "em" or "ultrasound" overrides each case's
+                          // [moreira] tracker; empty: the scenario's
 };
 
 /// One line of the comparison: our result for a case next to the paper's.

@@ -134,6 +134,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   exp_cmd->add_flag("--json", experiment.json, "Print JSON instead of a markdown table");
   exp_cmd->add_option("--out", experiment.out_dir, "Directory for the plots (PNG)");
+  exp_cmd->add_option("--tracker", experiment.tracker,
+                      "moreira-curvature: tip source, em or ultrasound (default: each case's [moreira] tracker)")
+      ->check(CLI::IsMember({"em", "ultrasound"}));
   ReplayOptions replay;
   auto* replay_cmd = cli.add_subcommand(
       "replay", "Replay a recorded session into its scenario, check it is reproduced, print the score");

@@ -1145,7 +1145,7 @@ void read_moreira(const Reader& t, MoreiraSettings& m) {
   t.allow_only({"model_layer_top_mm", "model_young_modulus_kpa", "obstacle_mm", "obstacle_radius_mm",
                 "clearance_mm", "target_amplitude_mm", "target_frequency_hz", "period_s",
                 "tracking_rate_hz", "window", "kalman_q", "kalman_r", "fit_gate",
-                "max_roll_speed_deg_s"});
+                "max_roll_speed_deg_s", "tracker"});
   auto numbers = [&](std::string_view key, std::vector<double>& out, double unit, const Range& r) {
     const auto it = t.item(key, Need::Required);
     const auto items = it ? t.checker().array(*it, "an array of 1 to 16 numbers", 1, 16) : std::nullopt;
@@ -1189,6 +1189,10 @@ void read_moreira(const Reader& t, MoreiraSettings& m) {
   t.get_number("kalman_r", m.kalman_r, 1.0, Range::above(0));
   t.get_number("fit_gate", m.fit_gate, 1.0, Range::above(0));
   t.get_number("max_roll_speed_deg_s", m.max_roll_speed, units::kDeg, Range::above(0).at_most(36000));
+  std::size_t tracker = 0;
+  if (t.get_choice("tracker", tracker, {"em", "ultrasound"})) {
+    m.tracker = tracker == 0 ? "em" : "ultrasound";
+  }
 }
 
 // [assistant]: the session's steering-assistance method and drive mode (assets/scenarios/README.md).

@@ -83,6 +83,8 @@ struct MoreiraSettings {
   double kalman_q = 0.01, kalman_r = 0.1;
   double fit_gate = 0.5;                // fits with curvature std above this fraction are not fused
   double max_roll_speed = 12.566370614359172;  // axial rotation speed limit [rad/s] (720°/s)
+  std::string tracker = "em";           // tip source: "em" ([devices.em_tracker]) or
+                                        // "ultrasound" ([devices.ultrasound], tip detection)
 };
 
 /// [assistant]: which steering-assistance method the session runs and how the base is driven

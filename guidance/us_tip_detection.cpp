@@ -1,5 +1,6 @@
 #include "guidance/us_tip_detection.h"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <opencv2/core.hpp>
@@ -98,6 +99,35 @@ double UsTipErrorStats::stddev() const {
   if (found == 0) return 0.0;
   const double m = mean();
   return std::sqrt(std::max(0.0, sum_sq / found - m * m));
+}
+
+std::optional<devices::EmSample> UsTipTracker::update(const UsTipDetection& d,
+                                                       const Eigen::Vector3d& axis) {
+  if (d.status != UsTipStatus::kFound) return std::nullopt;
+  recent_.push_back(d.tip);
+  while (static_cast<int>(recent_.size()) > std::max(2, window_)) recent_.pop_front();
+  devices::EmSample s;
+  s.time = d.time;
+  s.position = d.tip;
+  s.direction = axis;
+  double lo = 0.0, hi = 0.0;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : recent_) {
+    const double a = (p - d.tip).dot(axis);
+    lo = std::min(lo, a);
+    hi = std::max(hi, a);
+    mean += p;
+  }
+  if (recent_.size() >= 3 && hi - lo >= min_span_) {
+    mean /= static_cast<double>(recent_.size());
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const Eigen::Vector3d& p : recent_) cov += (p - mean) * (p - mean).transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    Eigen::Vector3d dir = eig.eigenvectors().col(2);  // largest eigenvalue last
+    if (dir.dot(axis) < 0.0) dir = -dir;
+    if (dir.allFinite()) s.direction = dir.normalized();
+  }
+  return s;
 }
 
 }  // namespace acus::guidance

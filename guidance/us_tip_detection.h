@@ -11,8 +11,11 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <deque>
+#include <optional>
 #include <string>
 
+#include "devices/em_tracker.h"
 #include "devices/ultrasound.h"
 
 namespace acus::guidance {
@@ -68,6 +71,24 @@ struct UsTipErrorStats {
   Eigen::Vector3d axis_mean() const {
     return found > 0 ? Eigen::Vector3d(axis_sum / found) : Eigen::Vector3d::Zero();
   }
+};
+
+/// Turns detections into tip poses, the form the EM tracker gives (devices::EmSample), so that a
+/// method can take its tip from the ultrasound. The image gives no direction: it is the
+/// principal axis of the last `window` detected tips (a least-squares line, oriented along the
+/// insertion axis) once they span `min_span` along the axis, else the insertion axis.
+class UsTipTracker {
+ public:
+  explicit UsTipTracker(int window = 15, double min_span = 1e-3)
+      : window_(window), min_span_(min_span) {}
+
+  /// The tip pose of a detection (nullopt when it found nothing); `axis`: insertion axis (unit).
+  std::optional<devices::EmSample> update(const UsTipDetection& d, const Eigen::Vector3d& axis);
+
+ private:
+  int window_;
+  double min_span_;               // [m]
+  std::deque<Eigen::Vector3d> recent_;  // last detected tips, oldest first [m]
 };
 
 }  // namespace acus::guidance

@@ -94,6 +94,14 @@ bool run_moreira_insertion(const Scenario& s, uint64_t seed, MoreiraRun& out, st
   };
   auto world = TruthWorld::create(s, seed, base_at(0.0, 0.0), error);
   if (!world) return false;
+  if (s.moreira.tracker == "ultrasound") {
+    // issue 8: the tip from the simulated ultrasound (seed 004's tracker) instead of the EM
+    devices::UltrasoundParams us = s.ultrasound;
+    us.seed = run_seed(seed, 0, 3);
+    guidance::UsTipDetectionParams detection;
+    detection.needle_diameter = s.model.needle.outer_diameter;
+    world->use_ultrasound(us, detection);
+  }
   MoreiraAssistant assistant(moreira_params(s));
   std::vector<guidance::ObstacleSphere> obstacles;
   if (s.moreira.obstacle) obstacles.push_back({*s.moreira.obstacle, s.moreira.obstacle_radius});
@@ -150,6 +158,7 @@ bool run_moreira_insertion(const Scenario& s, uint64_t seed, MoreiraRun& out, st
     }
   }
   out.stop_time = world->time();
+  if (world->ultrasound_errors()) out.ultrasound = *world->ultrasound_errors();
   out.target_at_stop = target_at(s, out.stop_time);
   const Eigen::Vector3d tip = world->truth().needle_tip;
   const Eigen::Vector3d miss = tip - out.target_at_stop;
@@ -186,8 +195,10 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       if (error) *error = s->path + ": missing table [moreira]";
       return 2;
     }
+    if (!o.tracker.empty()) s->moreira.tracker = o.tracker;
     std::vector<double> errors, lateral;
     std::vector<MoreiraRun> runs;
+    guidance::UsTipErrorStats us;  // the ultrasound tip detection over the case's runs
     int fits = 0, decisions = 0;
     double min_clearance = kInf;
     for (int r = 0; r < o.runs; ++r) {
@@ -208,6 +219,15 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       fits += run.fits_used;
       decisions += run.decisions;
       min_clearance = std::min(min_clearance, run.obstacle_clearance);
+      if (run.ultrasound) {
+        us.frames += run.ultrasound->frames;
+        us.found += run.ultrasound->found;
+        us.not_found += run.ultrasound->not_found;
+        us.sum += run.ultrasound->sum;
+        us.sum_sq += run.ultrasound->sum_sq;
+        us.max = std::max(us.max, run.ultrasound->max);
+        us.axis_sum += run.ultrasound->axis_sum;
+      }
       for (const std::string& w : run.warnings) {
         const std::string tagged = "case " + std::to_string(case_index) + ": " + w;
         if (std::find(result.warnings.begin(), result.warnings.end(), tagged) == result.warnings.end()) {
@@ -237,6 +257,18 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
                                             fmt("%.1f", units::to_mm(min_clearance)) + " mm)"
                                       : "; OBSTACLE HIT (" + fmt("%.1f", -units::to_mm(min_clearance)) +
                                             " mm inside)";
+    }
+    if (us.frames > 0) {
+      row.note += "; tip from ultrasound: detection error " + fmt("%.2f", units::to_mm(us.mean())) +
+                  " ± " + fmt("%.2f", units::to_mm(us.stddev())) + " mm (max " +
+                  fmt("%.2f", units::to_mm(us.max)) + "), found in " + std::to_string(us.found) +
+                  "/" + std::to_string(us.frames) + " frames";
+      const std::string k = "case" + std::to_string(case_index) + "_us_";
+      result.metrics.emplace_back(k + "error_mean_mm", units::to_mm(us.mean()));
+      result.metrics.emplace_back(k + "error_std_mm", units::to_mm(us.stddev()));
+      result.metrics.emplace_back(k + "error_max_mm", units::to_mm(us.max));
+      result.metrics.emplace_back(k + "frames_found", static_cast<double>(us.found));
+      result.metrics.emplace_back(k + "frames", static_cast<double>(us.frames));
     }
     result.rows.push_back(row);
     result.metrics.emplace_back("case" + std::to_string(case_index) + "_online_fits_fused",

@@ -4,11 +4,13 @@
 // (three cases, five runs) is run_moreira_curvature in experiments.h.
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "app/scenario.h"
 #include "guidance/moreira_curvature.h"
+#include "guidance/us_tip_detection.h"
 
 namespace acus::app::experiments {
 
@@ -31,6 +33,8 @@ struct MoreiraRun {
                                                         // tip over each constant-roll block [m]
   Eigen::Vector3d target_at_stop = Eigen::Vector3d::Zero();  // [m]
   std::vector<std::string> warnings;
+  std::optional<guidance::UsTipErrorStats> ultrasound;  // [moreira] tracker = "ultrasound": the
+                                                        // tip detection's errors (issue 8)
 };
 
 /// The method's settings from a scenario with a [moreira] table (its layer map, period, …).

@@ -14,7 +14,9 @@
 #include "app/scenario.h"
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
+#include "devices/ultrasound.h"
 #include "guidance/assistant.h"
+#include "guidance/us_tip_detection.h"
 #include "sim/simulation.h"
 #include "sim/snapshot.h"
 
@@ -42,6 +44,19 @@ class TruthWorld {
   /// otherwise). nullptr with `error` set when the scenario's model cannot be built.
   static std::unique_ptr<TruthWorld> create(const Scenario& s, uint64_t seed,
                                             const Pose& initial_base, std::string* error);
+
+  /// Takes the tip from the simulated ultrasound instead of the EM tracker (issue 8): frames at
+  /// the probe's rate, the tip detected in each (guidance/us_tip_detection.h), its direction
+  /// from the recent detections (UsTipTracker). Until the first detection (the needle outside
+  /// the tissue is not imaged) the tip is the robot's kinematic one: base × (0, 0, needle
+  /// length), a straight needle along the base's z axis. After it, a frame without a detection
+  /// gives no new sample (the method sees the tip age grow, as for an EM dropout).
+  void use_ultrasound(const devices::UltrasoundParams& probe,
+                      const guidance::UsTipDetectionParams& detection);
+  /// The detection errors against the truth so far; null without use_ultrasound().
+  const guidance::UsTipErrorStats* ultrasound_errors() const {
+    return us_probe_ ? &us_errors_ : nullptr;
+  }
 
   /// One FE step with the needle base commanded to `base`; false once the simulation has
   /// paused (diverged; the reason is in problem()).
@@ -72,6 +87,12 @@ class TruthWorld {
   std::optional<devices::EmSample> tip_;
   bool tip_fresh_ = false;
   std::optional<devices::FtSample> force_;
+  // the ultrasound tip source (use_ultrasound)
+  std::unique_ptr<devices::UltrasoundProbe> us_probe_;
+  guidance::UsTipDetectionParams us_detection_;
+  guidance::UsTipTracker us_tracker_;
+  guidance::UsTipErrorStats us_errors_;
+  bool us_seen_ = false;  // a detection has been made
 };
 
 }  // namespace acus::app::experiments
