@@ -183,6 +183,7 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
   result.paper = "Moreira et al., biomechanics-based curvature estimation (seed 004)";
   const auto wall_start = std::chrono::steady_clock::now();
   int case_index = 0;
+  bool any_ultrasound = false;  // a case took its tip from the ultrasound
   for (const CaseSpec& c : kCases) {
     ++case_index;
     std::string load_error;
@@ -196,6 +197,7 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
       return 2;
     }
     if (!o.tracker.empty()) s->moreira.tracker = o.tracker;
+    any_ultrasound = any_ultrasound || s->moreira.tracker == "ultrasound";
     std::vector<double> errors, lateral;
     std::vector<MoreiraRun> runs;
     guidance::UsTipErrorStats us;  // the ultrasound tip detection over the case's runs
@@ -378,8 +380,13 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result, 
   result.notes = {
       "targeting error = |FE tip − target centre| when the tracked tip reached the target depth "
       "(the paper's stop rule); the verdict compares the mean",
-      "the paper tracks the tip in 2-D ultrasound at 25 Hz; here the simulated EM tip sensor "
-      "(40 Hz, noise as in each scenario's [devices.em_tracker]) is resampled at 25 Hz",
+      any_ultrasound
+          ? "the tip comes from the simulated 2-D ultrasound as in the paper (25 Hz, plane 0.5 mm "
+            "behind the tip, median/threshold/erosion/dilation detection; [devices.ultrasound]), "
+            "the robot's kinematic tip until the needle is first seen in tissue"
+          : "the paper tracks the tip in 2-D ultrasound at 25 Hz; here the simulated EM tip sensor "
+            "(40 Hz, noise as in each scenario's [devices.em_tracker]) is resampled at 25 Hz "
+            "(--tracker ultrasound: the simulated ultrasound)",
       "insertion at the scenario's speed (5 mm/s, the paper 1 mm/s, to keep the protocol within "
       "minutes): the 1.2 s steering period and the 30-pose block then span 6 mm of insertion, "
       "and the look-ahead points of eq. 10 are the planned-path points at the predicted depths "

@@ -12,7 +12,9 @@
 #include <sstream>
 #include <string>
 
+#include "app/experiments/truth_world.h"
 #include "app/scenario.h"
+#include "sim/core/pose.h"
 
 namespace acus::app {
 namespace {
@@ -163,6 +165,46 @@ TEST(UsCommand, RunsAnInsertionPrintsTheDetectionErrorAndWritesThePng) {
   EXPECT_TRUE(fs::exists(png));
   EXPECT_GT(fs::file_size(png), 1000u);
   fs::remove(png);
+}
+
+TEST(UsTruthWorld, TheTipComesFromTheKinematicsUntilTheNeedleIsSeenThenFromTheImage) {
+  std::string error;
+  auto s = experiments::load_asset_scenario("assets/scenarios/experiment-moreira-case1.toml", &error);
+  ASSERT_TRUE(s) << error;
+  const Eigen::Vector3d axis = s->procedure.direction.normalized();
+  const double length = s->model.needle.length;
+  auto base_at = [&](double advance) {
+    const Eigen::Vector3d tip = s->procedure.entry_point - axis * s->procedure.standoff + axis * advance;
+    return pose_from_z_axis(tip - axis * length, axis);
+  };
+  auto world = experiments::TruthWorld::create(*s, 3, base_at(0.0), &error);
+  ASSERT_TRUE(world) << error;
+  guidance::UsTipDetectionParams detection;
+  detection.needle_diameter = s->model.needle.outer_diameter;
+  world->use_ultrasound(s->ultrasound, detection);
+  // at t = 0 the tip is 3 mm above the gel: not imaged, so the robot's kinematic tip
+  guidance::Measurements m = world->measurements();
+  ASSERT_TRUE(m.tip);
+  EXPECT_LT((m.tip->position - base_at(0.0) * Eigen::Vector3d(0, 0, length)).norm(), 1e-12);
+  // 1 s at 5 mm/s: in the gel from 0.6 s, seen from about 0.7 s (the plane 0.5 mm behind)
+  const double h = world->time_step();
+  double advance = 0.0;
+  while (world->time() < 1.0 - 1e-9) {
+    advance += s->procedure.insertion_speed * h;
+    ASSERT_TRUE(world->step(base_at(advance)));
+  }
+  m = world->measurements();
+  ASSERT_TRUE(m.tip);
+  const guidance::UsTipErrorStats* us = world->ultrasound_errors();
+  ASSERT_NE(us, nullptr);
+  EXPECT_EQ(us->frames, 26);   // t = 0, 0.04, ..., 1.0
+  EXPECT_GE(us->found, 5);     // from ~0.7 s on
+  EXPECT_GE(us->not_found, 15);  // in air
+  // the detected tip against the truth: the in-plane error (< 0.2 mm, us_tip_detection_test)
+  // and the placement noise along the axis (0.2 mm std): well within 1 mm
+  EXPECT_LT((m.tip->position - world->truth().needle_tip).norm(), 1e-3);
+  EXPECT_LT(us->max, 1e-3);
+  EXPECT_GT(m.tip->direction.dot(axis), 0.99);
 }
 
 TEST(UsCommand, BadArgumentsExitWithTwoAndAMessage) {
