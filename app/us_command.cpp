@@ -138,6 +138,11 @@ int cmd_us(const UsOptions& o) {
                 units::to_mm(last_detection.tip.z()), units::to_mm(tip.x()), units::to_mm(tip.y()),
                 units::to_mm(tip.z()));
   }
+  if (last_detection.status != guidance::UsTipStatus::kFound) {
+    std::printf(" (truth: tip (%.2f, %.2f, %.2f) mm, the needle %s the image plane)",
+                units::to_mm(tip.x()), units::to_mm(tip.y()), units::to_mm(tip.z()),
+                last->truth.needle_crosses ? "crosses" : "does not cross");
+  }
   std::printf("\n");
   if (!o.out.empty()) {
     bool written = false;
