@@ -71,7 +71,7 @@ TEST(MoreiraScenario, BadKeysNameFileLineAndKey) {
             "x.toml:12: unknown key 'moreira.windw' (expected one of: model_layer_top_mm, "
             "model_young_modulus_kpa, obstacle_mm, obstacle_radius_mm, clearance_mm, "
             "target_amplitude_mm, target_frequency_hz, period_s, tracking_rate_hz, window, "
-            "kalman_q, kalman_r, fit_gate, max_roll_speed_deg_s)");
+            "kalman_q, kalman_r, fit_gate, max_roll_speed_deg_s, tracker)");
   EXPECT_EQ(error_of(kBase + "[moreira]\nmodel_layer_top_mm = [0, 20]\n"
                              "model_young_modulus_kpa = [25]\n"),
             "x.toml:11: moreira.model_young_modulus_kpa must have one value per "

@@ -407,7 +407,7 @@ INSTANTIATE_TEST_SUITE_P(
                 // a key after [[phantom.layers]] belongs to the layer
                 "x.toml:9: unknown key 'phantom.layers[0].needle' (expected one of: name, "
                 "thickness_mm, young_modulus_kpa, poisson_ratio, density_kg_m3, rayleigh_mass, "
-                "rayleigh_stiffness, puncture_force_n, cutting_force_n, friction_n_per_mm, rigid, hu)"},
+                "rayleigh_stiffness, puncture_force_n, cutting_force_n, friction_n_per_mm, rigid, hu, echogenicity)"},
         BadCase{"StringForTable", "simulation = \"fast\"\n" + kBase,
                 "x.toml:1: simulation must be a table, got string \"fast\""},
         BadCase{"TableForArrayOfTables",
@@ -448,9 +448,9 @@ INSTANTIATE_TEST_SUITE_P(
                 kBase + "[[phantom.layers]]\nname = \"b\"\nthickness_mm = 1\nyoung_modulus = 3\n",
                 "x.toml:12: unknown key 'phantom.layers[1].young_modulus' (expected one of: name, "
                 "thickness_mm, young_modulus_kpa, poisson_ratio, density_kg_m3, rayleigh_mass, "
-                "rayleigh_stiffness, puncture_force_n, cutting_force_n, friction_n_per_mm, rigid, hu)"},
+                "rayleigh_stiffness, puncture_force_n, cutting_force_n, friction_n_per_mm, rigid, hu, echogenicity)"},
         BadCase{"UnknownDeviceTable", kBase + "[devices.ct_scanner]\nrate_hz = 1\n",
-                "x.toml:9: unknown key 'devices.ct_scanner' (expected one of: em_tracker, force_sensor, ct)"},
+                "x.toml:9: unknown key 'devices.ct_scanner' (expected one of: em_tracker, force_sensor, ct, ultrasound)"},
         // teleoperation and sensor settings (issue 6)
         BadCase{"TeleopUnknownOperator", kBase + "[teleop]\noperator = \"robot\"\n",
                 "x.toml:10: teleop.operator must be one of \"scripted\", \"virtual\", got \"robot\""},
