@@ -974,9 +974,9 @@ void read_ct(const Reader& t, devices::CtScannerParams& ct, const std::vector<Po
 // assets/scenarios/README.md). `axis` is the insertion direction of [procedure] (unit).
 void read_ultrasound(const Reader& t, devices::UltrasoundParams& us, const Eigen::Vector3d& axis) {
   t.allow_only({"rate_hz", "pixel_mm", "width_mm", "depth_mm", "beam_direction", "standoff_mm",
-                "follow_tip", "lag_mm", "plane_mm", "placement_noise_mm", "slice_thickness_mm", "psf_axial_mm",
-                "psf_lateral_mm", "needle_echogenicity", "reverberations", "reverberation_decay",
-                "attenuation_db_cm", "speckle", "noise_gray", "seed"});
+                "follow_tip", "lag_mm", "plane_mm", "placement_noise_mm", "slice_thickness_mm",
+                "psf_axial_mm", "psf_lateral_mm", "needle_echogenicity", "reverberations",
+                "reverberation_decay", "attenuation_db_cm", "speckle", "noise_gray", "seed"});
   t.get_number("rate_hz", us.rate, 1.0, Range::above(0).at_most(1000));
   t.get_number("pixel_mm", us.pixel_size, units::kMm, Range::at_least(0.01).at_most(5));
   t.get_number("width_mm", us.width, units::kMm, Range::above(0).at_most(300));

@@ -114,23 +114,25 @@ int cmd_us(const UsOptions& o) {
                   units::to_mm(p.plane_position));
   }
   std::printf("ultrasound: %d x %d pixels of %.3g mm (%.0f x %.0f mm), %.0f Hz, plane %s\n",
-              last->image.cols, last->image.rows, units::to_mm(p.pixel_size),
-              units::to_mm(p.width), units::to_mm(p.depth), p.rate, plane);
+              last->image.cols, last->image.rows, units::to_mm(p.pixel_size), units::to_mm(p.width),
+              units::to_mm(p.depth), p.rate, plane);
   std::printf("  %d frames in %.2f s: tip found in %d, not found in %d\n", stats.frames,
               session->snapshot().time, stats.found, stats.not_found);
   if (stats.found > 0) {
     const Eigen::Vector3d ax = stats.axis_mean();
-    std::printf("  detection error |tip - truth|: mean %.3f mm, std %.3f mm, max %.3f mm; mean "
-                "|error| per axis x %.3f, y %.3f, z %.3f mm\n",
-                units::to_mm(stats.mean()), units::to_mm(stats.stddev()), units::to_mm(stats.max),
-                units::to_mm(ax.x()), units::to_mm(ax.y()), units::to_mm(ax.z()));
+    std::printf(
+        "  detection error |tip - truth|: mean %.3f mm, std %.3f mm, max %.3f mm; mean "
+        "|error| per axis x %.3f, y %.3f, z %.3f mm\n",
+        units::to_mm(stats.mean()), units::to_mm(stats.stddev()), units::to_mm(stats.max),
+        units::to_mm(ax.x()), units::to_mm(ax.y()), units::to_mm(ax.z()));
   }
   if (stats.frames > 0) {
     std::printf("  per frame: image %.2f ms, detection %.2f ms (wall)\n",
                 1e3 * image_seconds / stats.frames, 1e3 * detect_seconds / stats.frames);
   }
   const Eigen::Vector3d tip = session->snapshot().needle_tip;
-  std::printf("  last frame t = %.3f s: %s", last->time, guidance::to_string(last_detection.status));
+  std::printf("  last frame t = %.3f s: %s", last->time,
+              guidance::to_string(last_detection.status));
   if (last_detection.status == guidance::UsTipStatus::kFound) {
     std::printf(" at pixel (%.1f, %.1f), tip (%.2f, %.2f, %.2f) mm, truth (%.2f, %.2f, %.2f) mm",
                 last_detection.pixel.x(), last_detection.pixel.y(),

@@ -99,8 +99,8 @@ UltrasoundProbe::UltrasoundProbe(const UltrasoundParams& params)
 Pose UltrasoundProbe::probe_pose(const sim::Snapshot& world) const {
   const UltrasoundParams& p = params_;
   const Axes a = axes_of(p);
-  const double s = p.follow_tip ? (world.needle_tip - p.axis_origin).dot(a.n) - p.lag
-                                : p.plane_position;
+  const double s =
+      p.follow_tip ? (world.needle_tip - p.axis_origin).dot(a.n) - p.lag : p.plane_position;
   double standoff = 0.0;
   if (p.standoff) {
     standoff = *p.standoff;
@@ -271,8 +271,8 @@ UltrasoundFrame UltrasoundProbe::render(const sim::Snapshot& world) {
         f.truth.crossing = f.probe * Eigen::Vector3d(c.x(), c.y(), 0.0);
         f.truth.crossing_pixel = to_pixel(c.x(), c.y());
         const Eigen::Vector2d& cp = f.truth.crossing_pixel;
-        f.truth.needle_crosses = cp.x() >= -0.5 && cp.x() <= cols - 0.5 && cp.y() >= -0.5 &&
-                                 cp.y() <= rows - 0.5;
+        f.truth.needle_crosses =
+            cp.x() >= -0.5 && cp.x() <= cols - 0.5 && cp.y() >= -0.5 && cp.y() <= rows - 0.5;
       }
     }
     if (kx > 1 || ky > 1) {

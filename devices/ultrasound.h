@@ -58,32 +58,32 @@ double default_layer_echogenicity(const sim::Material& m);
 
 /// Probe and image settings (SI units; amplitudes as fractions of full scale).
 struct UltrasoundParams {
-  double rate = 25.0;              // frame rate [Hz] (seed 004)
-  double pixel_size = 0.1e-3;      // square pixel edge [m]
-  double width = 40e-3;            // lateral field of view [m] (a 40 mm linear array)
-  double depth = 40e-3;            // imaging depth [m]
+  double rate = 25.0;          // frame rate [Hz] (seed 004)
+  double pixel_size = 0.1e-3;  // square pixel edge [m]
+  double width = 40e-3;        // lateral field of view [m] (a 40 mm linear array)
+  double depth = 40e-3;        // imaging depth [m]
   Eigen::Vector3d axis_origin = Eigen::Vector3d::Zero();      // a point of the insertion axis
                                                               // (the entry point) [m]
   Eigen::Vector3d axis = -Eigen::Vector3d::UnitZ();           // insertion axis n (unit)
   Eigen::Vector3d beam_direction = Eigen::Vector3d::UnitY();  // b, made ⊥ n (unit)
-  std::optional<double> standoff;  // face-to-axis distance [m]; absent: the tissue's rest box
-                                   // face on the −b side (the probe touches the phantom)
-  bool follow_tip = true;          // the plane follows the tip (else it stays at plane_position)
-  double lag = 0.5e-3;             // plane this far behind the tip along n when following [m]
-  double plane_position = 0.0;     // plane position along n from axis_origin, not following [m]
-  double placement_noise = 0.2e-3; // the probe robot's positioning error along n, standard
-                                   // deviation per frame, unknown to the tracker [m]
-  double slice_thickness = 1.0e-3; // elevational beam width, FWHM [m]
-  double psf_axial = 0.1e-3;       // PSF standard deviation along the beam [m]
-  double psf_lateral = 0.2e-3;     // PSF standard deviation across the beam [m]
+  std::optional<double> standoff;   // face-to-axis distance [m]; absent: the tissue's rest box
+                                    // face on the −b side (the probe touches the phantom)
+  bool follow_tip = true;           // the plane follows the tip (else it stays at plane_position)
+  double lag = 0.5e-3;              // plane this far behind the tip along n when following [m]
+  double plane_position = 0.0;      // plane position along n from axis_origin, not following [m]
+  double placement_noise = 0.2e-3;  // the probe robot's positioning error along n, standard
+                                    // deviation per frame, unknown to the tracker [m]
+  double slice_thickness = 1.0e-3;  // elevational beam width, FWHM [m]
+  double psf_axial = 0.1e-3;        // PSF standard deviation along the beam [m]
+  double psf_lateral = 0.2e-3;      // PSF standard deviation across the beam [m]
   std::vector<double> layer_echogenicity;  // per tissue layer (missing: 0.2)
-  double needle_echogenicity = 2.0;  // the needle's echo (saturates the display)
-  int reverberations = 4;          // comet-tail copies below the needle
-  double reverberation_decay = 0.5;  // amplitude ratio of successive copies
-  double attenuation = 1.0;        // residual round-trip attenuation [dB/cm of depth]
-  bool speckle = true;             // false: tissue is E × a(d) without speckle
-  double noise = 2.0;              // additive Gaussian noise, standard deviation [gray levels]
-  uint64_t seed = 1;               // speckle and noise seed (deterministic)
+  double needle_echogenicity = 2.0;        // the needle's echo (saturates the display)
+  int reverberations = 4;                  // comet-tail copies below the needle
+  double reverberation_decay = 0.5;        // amplitude ratio of successive copies
+  double attenuation = 1.0;                // residual round-trip attenuation [dB/cm of depth]
+  bool speckle = true;                     // false: tissue is E × a(d) without speckle
+  double noise = 2.0;  // additive Gaussian noise, standard deviation [gray levels]
+  uint64_t seed = 1;   // speckle and noise seed (deterministic)
 };
 
 /// Checks settings (from outside); returns "" or what is wrong, naming the field.
@@ -92,27 +92,27 @@ std::string check_ultrasound(const UltrasoundParams& p);
 /// An 8-bit gray image, row-major (row 0 at the probe's face).
 struct UltrasoundImage {
   int cols = 0, rows = 0;
-  double pixel_size = 0.1e-3;      // [m]
-  std::vector<uint8_t> gray;       // rows × cols
+  double pixel_size = 0.1e-3;  // [m]
+  std::vector<uint8_t> gray;   // rows × cols
   uint8_t at(int col, int row) const { return gray[static_cast<size_t>(row) * cols + col]; }
 };
 
 /// What the simulation knew when the frame was made (for errors against the truth).
 struct UltrasoundTruth {
   Eigen::Vector3d tip = Eigen::Vector3d::Zero();  // true tip, world [m]
-  bool needle_crosses = false;     // the needle's axis crosses the image plane inside the image
+  bool needle_crosses = false;  // the needle's axis crosses the image plane inside the image
   Eigen::Vector2d crossing_pixel = Eigen::Vector2d::Zero();  // (col, row) of that point,
                                                              // continuous (centre of pixel 0: 0)
-  Eigen::Vector3d crossing = Eigen::Vector3d::Zero();  // that point, world [m]
+  Eigen::Vector3d crossing = Eigen::Vector3d::Zero();        // that point, world [m]
 };
 
 /// One time-stamped frame.
 struct UltrasoundFrame {
-  double time = 0.0;               // acquisition time [s]
-  Pose probe = Pose::Identity();   // world pose of the image frame F_u
-  double lag = 0.0;                // the plane's distance behind the tip when following [m],
-                                   // else 0 (what the tracker's robot knows)
-  double width = 0.0, depth = 0.0; // field of view [m]
+  double time = 0.0;                // acquisition time [s]
+  Pose probe = Pose::Identity();    // world pose of the image frame F_u
+  double lag = 0.0;                 // the plane's distance behind the tip when following [m],
+                                    // else 0 (what the tracker's robot knows)
+  double width = 0.0, depth = 0.0;  // field of view [m]
   UltrasoundImage image;
   UltrasoundTruth truth;
 };
@@ -143,8 +143,8 @@ class UltrasoundProbe {
 
  private:
   UltrasoundParams params_;
-  std::mt19937_64 rng_;            // speckle and noise (one draw per frame)
-  std::mt19937_64 placement_rng_;  // placement errors
+  std::mt19937_64 rng_;                               // speckle and noise (one draw per frame)
+  std::mt19937_64 placement_rng_;                     // placement errors
   std::normal_distribution<double> gauss_{0.0, 1.0};  // with placement_rng_ only
   double next_time_ = 0.0;
 };

@@ -10,8 +10,10 @@ namespace acus::guidance {
 
 const char* to_string(UsTipStatus s) {
   switch (s) {
-    case UsTipStatus::kFound: return "FOUND";
-    case UsTipStatus::kNotFound: return "NOT_FOUND";
+    case UsTipStatus::kFound:
+      return "FOUND";
+    case UsTipStatus::kNotFound:
+      return "NOT_FOUND";
   }
   return "?";
 }
@@ -56,10 +58,10 @@ UsTipDetection detect_us_tip(const devices::UltrasoundFrame& frame,
   const int height = stats.at<int>(best, cv::CC_STAT_HEIGHT);
   const int left = stats.at<int>(best, cv::CC_STAT_LEFT);
   const int wide = stats.at<int>(best, cv::CC_STAT_WIDTH);
-  const int head = params.needle_diameter > 0.0
-                       ? std::max(1, static_cast<int>(std::lround(params.needle_diameter /
-                                                                  im.pixel_size)))
-                       : height;
+  const int head =
+      params.needle_diameter > 0.0
+          ? std::max(1, static_cast<int>(std::lround(params.needle_diameter / im.pixel_size)))
+          : height;
   double sc = 0.0, sr = 0.0;
   int count = 0;
   for (int r = top; r < std::min(top + head, top + height); ++r) {
@@ -102,7 +104,7 @@ double UsTipErrorStats::stddev() const {
 }
 
 std::optional<devices::EmSample> UsTipTracker::update(const UsTipDetection& d,
-                                                       const Eigen::Vector3d& axis) {
+                                                      const Eigen::Vector3d& axis) {
   if (d.status != UsTipStatus::kFound) return std::nullopt;
   recent_.push_back(d.tip);
   while (static_cast<int>(recent_.size()) > std::max(2, window_)) recent_.pop_front();

@@ -22,11 +22,11 @@ namespace acus::guidance {
 
 /// Detector settings.
 struct UsTipDetectionParams {
-  int median_kernel = 5;          // median filter aperture [pixels], odd, >= 3
-  double threshold = 150.0;       // gray level above which a pixel is needle (after the median)
-  int erosion = 3;                // square structuring element of the erosion [pixels], >= 1
-  int dilation = 3;               // and of the dilation [pixels], >= 1
-  int min_area = 4;               // smallest blob taken for the needle [pixels]
+  int median_kernel = 5;            // median filter aperture [pixels], odd, >= 3
+  double threshold = 150.0;         // gray level above which a pixel is needle (after the median)
+  int erosion = 3;                  // square structuring element of the erosion [pixels], >= 1
+  int dilation = 3;                 // and of the dilation [pixels], >= 1
+  int min_area = 4;                 // smallest blob taken for the needle [pixels]
   double needle_diameter = 0.5e-3;  // head of the blob used for the centroid [m]; 0: the whole
                                     // blob (no comet-tail compensation)
 };
@@ -42,13 +42,13 @@ const char* to_string(UsTipStatus s);
 
 /// One detection.
 struct UsTipDetection {
-  double time = 0.0;                                 // frame time [s]
+  double time = 0.0;  // frame time [s]
   UsTipStatus status = UsTipStatus::kNotFound;
-  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();   // centroid (col, row), continuous
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();     // centroid (col, row), continuous
   Eigen::Vector3d in_plane = Eigen::Vector3d::Zero();  // that point in the world [m]
-  Eigen::Vector3d tip = Eigen::Vector3d::Zero();     // estimated tip, world [m]
-  int area = 0;                                      // pixels of the largest blob
-  int blobs = 0;                                     // blobs found (before the size filter)
+  Eigen::Vector3d tip = Eigen::Vector3d::Zero();       // estimated tip, world [m]
+  int area = 0;                                        // pixels of the largest blob
+  int blobs = 0;                                       // blobs found (before the size filter)
 };
 
 /// Detects the needle tip in one frame (uses only the image and the probe's pose and lag).
@@ -57,10 +57,10 @@ UsTipDetection detect_us_tip(const devices::UltrasoundFrame& frame,
 
 /// Detection errors against the simulation's truth over many frames [m].
 struct UsTipErrorStats {
-  int frames = 0;      // frames seen
-  int found = 0;       // frames with a detection
-  int not_found = 0;   // frames without
-  double sum = 0.0, sum_sq = 0.0, max = 0.0;  // of the 3-D error |tip − truth| [m]
+  int frames = 0;                                      // frames seen
+  int found = 0;                                       // frames with a detection
+  int not_found = 0;                                   // frames without
+  double sum = 0.0, sum_sq = 0.0, max = 0.0;           // of the 3-D error |tip − truth| [m]
   Eigen::Vector3d axis_sum = Eigen::Vector3d::Zero();  // of |error| per world axis [m]
 
   /// Adds a frame's detection.
@@ -87,7 +87,7 @@ class UsTipTracker {
 
  private:
   int window_;
-  double min_span_;               // [m]
+  double min_span_;                     // [m]
   std::deque<Eigen::Vector3d> recent_;  // last detected tips, oldest first [m]
 };
 

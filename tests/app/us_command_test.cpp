@@ -69,7 +69,8 @@ attenuation_db_cm = 0.5
 speckle = false
 noise_gray = 4
 seed = 5
-)", "x.toml");
+)",
+                                        "x.toml");
   ASSERT_TRUE(r.ok()) << r.error;
   const devices::UltrasoundParams& u = r.scenario->ultrasound;
   EXPECT_DOUBLE_EQ(u.rate, 20.0);
@@ -115,13 +116,18 @@ TEST(UsScenario, BadKeysNameTheFileLineAndKey) {
             "plane follows the tip)");
   EXPECT_EQ(error("[devices.ultrasound]\nreverberation_decay = 1.5\n"),
             "x.toml:16: devices.ultrasound.reverberation_decay must be >= 0 and <= 1, got 1.5");
-  EXPECT_NE(error("[devices.ultrasound]\nfollow_tip = 1\n").find("x.toml:16: devices.ultrasound.follow_tip"),
+  EXPECT_NE(error("[devices.ultrasound]\nfollow_tip = 1\n")
+                .find("x.toml:16: devices.ultrasound.follow_tip"),
             std::string::npos);
-  EXPECT_NE(error("[devices.ultrasound]\npixels = 1\n").find("unknown key 'devices.ultrasound.pixels'"),
-            std::string::npos);
-  const std::string e = parse_scenario(
-      "[scenario]\nname = \"x\"\n[phantom]\nsize_mm = [6, 6, 5]\n[[phantom.layers]]\n"
-      "name = \"gel\"\nthickness_mm = 5\nyoung_modulus_kpa = 25\nechogenicity = -1\n", "y.toml").error;
+  EXPECT_NE(
+      error("[devices.ultrasound]\npixels = 1\n").find("unknown key 'devices.ultrasound.pixels'"),
+      std::string::npos);
+  const std::string e =
+      parse_scenario(
+          "[scenario]\nname = \"x\"\n[phantom]\nsize_mm = [6, 6, 5]\n[[phantom.layers]]\n"
+          "name = \"gel\"\nthickness_mm = 5\nyoung_modulus_kpa = 25\nechogenicity = -1\n",
+          "y.toml")
+          .error;
   EXPECT_EQ(e, "y.toml:9: phantom.layers[0].echogenicity must be >= 0 and <= 10, got -1");
 }
 
@@ -136,8 +142,8 @@ AcusRun acus(const std::string& args) {
   const std::string pid = std::to_string(::getpid());
   const std::string out = (dir / ("acus_us_out_" + pid + ".txt")).string(),
                     err = (dir / ("acus_us_err_" + pid + ".txt")).string();
-  const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " + args +
-                          " >'" + out + "' 2>'" + err + "'";
+  const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " +
+                          args + " >'" + out + "' 2>'" + err + "'";
   const int status = std::system(cmd.c_str());
   AcusRun r;
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -151,7 +157,8 @@ AcusRun acus(const std::string& args) {
 }
 
 TEST(UsCommand, RunsAnInsertionPrintsTheDetectionErrorAndWritesThePng) {
-  const fs::path png = fs::temp_directory_path() / ("acus_us_" + std::to_string(::getpid()) + ".png");
+  const fs::path png =
+      fs::temp_directory_path() / ("acus_us_" + std::to_string(::getpid()) + ".png");
   fs::remove(png);
   // 1.2 s of seed 004's case 1: the tip enters the gel at 0.6 s (3 mm standoff at 5 mm/s), the
   // plane 0.5 mm behind it at 0.7 s; 31 frames at 25 Hz (t = 0 ... 1.2 s), the first 18 or so
@@ -169,12 +176,14 @@ TEST(UsCommand, RunsAnInsertionPrintsTheDetectionErrorAndWritesThePng) {
 
 TEST(UsTruthWorld, TheTipComesFromTheKinematicsUntilTheNeedleIsSeenThenFromTheImage) {
   std::string error;
-  auto s = experiments::load_asset_scenario("assets/scenarios/experiment-moreira-case1.toml", &error);
+  auto s =
+      experiments::load_asset_scenario("assets/scenarios/experiment-moreira-case1.toml", &error);
   ASSERT_TRUE(s) << error;
   const Eigen::Vector3d axis = s->procedure.direction.normalized();
   const double length = s->model.needle.length;
   auto base_at = [&](double advance) {
-    const Eigen::Vector3d tip = s->procedure.entry_point - axis * s->procedure.standoff + axis * advance;
+    const Eigen::Vector3d tip =
+        s->procedure.entry_point - axis * s->procedure.standoff + axis * advance;
     return pose_from_z_axis(tip - axis * length, axis);
   };
   auto world = experiments::TruthWorld::create(*s, 3, base_at(0.0), &error);
@@ -197,8 +206,8 @@ TEST(UsTruthWorld, TheTipComesFromTheKinematicsUntilTheNeedleIsSeenThenFromTheIm
   ASSERT_TRUE(m.tip);
   const guidance::UsTipErrorStats* us = world->ultrasound_errors();
   ASSERT_NE(us, nullptr);
-  EXPECT_EQ(us->frames, 26);   // t = 0, 0.04, ..., 1.0
-  EXPECT_GE(us->found, 5);     // from ~0.7 s on
+  EXPECT_EQ(us->frames, 26);     // t = 0, 0.04, ..., 1.0
+  EXPECT_GE(us->found, 5);       // from ~0.7 s on
   EXPECT_GE(us->not_found, 15);  // in air
   // the detected tip against the truth: the in-plane error (< 0.2 mm, us_tip_detection_test)
   // and the placement noise along the axis (0.2 mm std): well within 1 mm
@@ -211,7 +220,8 @@ TEST(UsCommand, BadArgumentsExitWithTwoAndAMessage) {
   AcusRun r = acus("us assets/scenarios/default.toml --out x.nrrd");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--out must be a .png file"), std::string::npos) << r.err;
-  const fs::path bad = fs::temp_directory_path() / ("acus_us_bad_" + std::to_string(::getpid()) + ".toml");
+  const fs::path bad =
+      fs::temp_directory_path() / ("acus_us_bad_" + std::to_string(::getpid()) + ".toml");
   std::ofstream(bad) << kBase << "[devices.ultrasound]\nnoise_gray = -3\n";
   r = acus("us '" + bad.string() + "'");
   EXPECT_EQ(r.code, 2);

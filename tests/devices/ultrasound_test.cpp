@@ -79,9 +79,9 @@ TEST(Ultrasound, ANeedleAtAKnownPositionAppearsAtTheHandComputedPixel) {
   EXPECT_NEAR(f.truth.crossing_pixel.x(), 87.2, 1e-4);
   EXPECT_NEAR(f.truth.crossing_pixel.y(), 76.1, 1e-4);
   EXPECT_NEAR(world_to_pixel(f, Eigen::Vector3d(x0, y0, -3 * kMm)).x(), 87.2, 1e-4);
-  EXPECT_LT((pixel_to_world(f, Eigen::Vector2d(87.2, 76.1)) - Eigen::Vector3d(x0, y0, -5.5 * kMm))
-                .norm(),
-            1e-8);
+  EXPECT_LT(
+      (pixel_to_world(f, Eigen::Vector2d(87.2, 76.1)) - Eigen::Vector3d(x0, y0, -5.5 * kMm)).norm(),
+      1e-8);
   // the image: the brightness-weighted centroid of the pixels above the tissue's level (layer
   // 2 at 0.32 → 82 gray) lies within a pixel of the hand-computed one
   double sw = 0.0, sc = 0.0, sr = 0.0;

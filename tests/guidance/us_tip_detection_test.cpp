@@ -39,7 +39,8 @@ sim::Snapshot scene(double x0, double y0, double tip_z, double tilt) {
   const Eigen::Vector3d tip(x0, y0, tip_z);
   const Eigen::Vector3d up(-std::sin(tilt), 0.0, std::cos(tilt));
   const double length = 5 * kMm - tip_z;
-  for (int i = 0; i <= 20; ++i) s.needle.push_back((tip + up * length * (1.0 - i / 20.0)).cast<float>());
+  for (int i = 0; i <= 20; ++i)
+    s.needle.push_back((tip + up * length * (1.0 - i / 20.0)).cast<float>());
   s.needle_tip = s.needle.back().cast<double>();
   s.needle_radius = 0.25e-3f;
   return s;
