@@ -13,6 +13,7 @@
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
 #include "devices/haptic_master.h"
+#include "devices/ultrasound.h"
 #include "sim/model.h"
 
 namespace acus::app {
@@ -83,6 +84,8 @@ struct MoreiraSettings {
   double fit_gate = 0.5;                // fits with curvature std above this fraction are not fused
   int fit_blocks = 1;                   // blocks per online fit (1: the paper's one-block circle)
   double max_roll_speed = 12.566370614359172;  // axial rotation speed limit [rad/s] (720°/s)
+  std::string tracker = "em";           // tip source: "em" ([devices.em_tracker]) or
+                                        // "ultrasound" ([devices.ultrasound], tip detection)
 };
 
 /// [assistant]: which steering-assistance method the session runs and how the base is driven
@@ -113,6 +116,8 @@ struct Scenario {
   devices::EmTrackerParams em_tracker;
   devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
   devices::CtScannerParams ct;      // [devices.ct] and each layer's `hu` (issue 8)
+  devices::UltrasoundParams ultrasound;  // [devices.ultrasound] and each layer's
+                                         // `echogenicity` (issue 8); the axis from [procedure]
   TeleopParams teleop;              // [teleop]
   AssistantSettings assistant;      // [assistant]
   std::string text;                 // the file's text (recordings carry it)
