@@ -33,11 +33,14 @@ add_library(acus_app_core
   experiments/moreira_curvature.cpp
   ct_command.cpp
   experiments/cem_planning.cpp
+  igtl_receiver.cpp
+  igtl_server.cpp
+  igtl_session.cpp
 )
 target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core
   PUBLIC acus_render acus_guidance acus_devices acus_sim
-  PRIVATE tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
+  PRIVATE acus::openigtlink tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
           acus::opencv nlohmann_json::nlohmann_json)
 
 # shipped assets (scenarios, meshes) are found in the source tree when not in the working dir

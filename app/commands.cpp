@@ -10,10 +10,15 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <set>
+#include <thread>
 #include <nlohmann/json.hpp>
 #include <vector>
 
 #include "app/frame.h"
+#include "app/igtl_server.h"
+#include "app/igtl_session.h"
+#include "devices/ct_scanner.h"
 #include "app/ui.h"
 #include "app/scenario.h"
 #include "app/session.h"
@@ -71,7 +76,7 @@ double procedure_duration(const std::string& scenario_path) {
   return load.ok() ? duration_of(*load.scenario) : 0.0;
 }
 
-int cmd_gui(const std::string& scenario) {
+int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl) {
   int code = 0;
   // a teleoperated scenario: the window's keys drive a virtual master
   SessionOptions gui_options;
@@ -95,7 +100,10 @@ int cmd_gui(const std::string& scenario) {
     return kExitOk;
   }
   std::string error;
-  const int rc = run_gui(*session, &error);
+  IgtlServerOptions igtl_options;
+  igtl_options.bind = igtl.bind;
+  if (igtl.port) igtl_options.port = *igtl.port;
+  const int rc = run_gui(*session, &error, igtl_options, igtl.port.has_value());
   if (rc != 0) std::cerr << "acus: " << error << "\n";
   return rc;
 }
@@ -175,6 +183,35 @@ int cmd_run(const RunOptions& o) {
       return kExitBadInput;
     }
   }
+  // OpenIGTLink (issue 8 item 6): the server thread streams the state; received TRANSFORMs
+  // are applied here, between steps; the run is paced to real time for a live view
+  std::unique_ptr<IgtlServer> igtl;
+  IgtlPublisher igtl_publisher;
+  std::set<std::string> igtl_ignored;
+  if (o.igtl_port) {
+    IgtlServerOptions io;
+    io.port = *o.igtl_port;
+    io.bind = o.igtl_bind;
+    std::string error;
+    igtl = IgtlServer::start(io, &error);
+    if (!igtl) {
+      std::cerr << "acus: " << error << "\n";
+      return kExitBadInput;
+    }
+    if (o.igtl_ct) {
+      const devices::CtScanner scanner(session->scenario().ct);
+      const devices::CtScan scan = scanner.scan(session->snapshot());
+      if (!scan.volume) {
+        std::cerr << "acus: " << o.scenario << ": [devices.ct]: " << scan.error << "\n";
+        return kExitBadInput;
+      }
+      const Eigen::Vector3i& d = scan.volume->dims;
+      std::fprintf(stderr, "acus: igtl: CT %d x %d x %d voxels scanned in %.2f s, served as IMAGE 'CT'\n",
+                   d.x(), d.y(), d.z(), scan.seconds);
+      igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*scan.volume)));
+    }
+    igtl->publish(igtl_publisher.frame(session->scenario(), session->snapshot(), session->status()));
+  }
   const auto t0 = Clock::now();
   std::vector<double> step_s;
   std::map<std::string, std::vector<double>> stage_s;
@@ -185,7 +222,20 @@ int cmd_run(const RunOptions& o) {
   int constraint_not_converged = 0;
   while (session->snapshot().time + 0.5 * h < seconds && !session->simulation().paused()) {
     session->wait_for_assistant();  // a planning assistant first (headless)
+    if (igtl) {
+      for (const IgtlIncoming& in : igtl->take_incoming()) {
+        const std::string line = apply_igtl(*session, in, &igtl_ignored);
+        if (!line.empty()) {
+          session->log(line);
+          std::cerr << "acus: " << line << "\n";
+        }
+      }
+      const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
+                                std::chrono::duration<double>(session->snapshot().time));
+      std::this_thread::sleep_until(due);  // real time
+    }
     session->step();
+    if (igtl) igtl->publish(igtl_publisher.frame(session->scenario(), session->snapshot(), session->status()));
     const sim::Snapshot& snap = session->snapshot();
     step_s.push_back(snap.step_seconds);
     for (const auto& st : snap.stages) stage_s[st.name].push_back(st.seconds);

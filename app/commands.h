@@ -19,6 +19,16 @@ struct RunOptions {
   std::optional<std::string> screenshot;  // PNG written at the end
   std::optional<std::string> record;      // session recording (app/recording.h)
   int width = 1280, height = 800;   // screenshot size [px]
+  std::optional<int> igtl_port;     // serve OpenIGTLink on this port (app/igtl_server.h); the
+                                    // run is then paced to real time
+  std::string igtl_bind = "127.0.0.1";
+  bool igtl_ct = false;             // scan the scene with the simulated CT first and serve it
+};
+
+/// Options of the OpenIGTLink server of `acus gui`.
+struct GuiIgtlOptions {
+  std::optional<int> port;          // start it at launch on this port
+  std::string bind = "127.0.0.1";
 };
 
 /// Options of `acus screenshot`.
@@ -54,7 +64,7 @@ int cmd_mesh(const MeshOptions& o);
 
 /// `acus gui [SCENARIO]`: the window; without a display (no DISPLAY or WAYLAND_DISPLAY) it
 /// says so and writes the same UI offscreen to acus-gui.png after 1 s of simulation.
-int cmd_gui(const std::string& scenario);
+int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl = {});
 /// `acus run SCENARIO`: headless run, summary on stdout, optional JSON report and screenshot.
 int cmd_run(const RunOptions& o);
 /// `acus screenshot SCENARIO --out FILE.png`: offscreen picture of the whole UI.

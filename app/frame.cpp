@@ -206,7 +206,8 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
   return 0;
 }
 
-int run_gui(Session& session, std::string* error) {
+int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_options,
+            bool start_igtl) {
   auto window = WindowContext::create("Acus - " + session.scenario().name, 1280, 800, error);
   if (!window) return 1;
   auto renderer = make_renderer(&WindowContext::get_proc, error);
@@ -242,12 +243,39 @@ int run_gui(Session& session, std::string* error) {
   speeds.insertion = scenario.procedure.insertion_speed;
   std::vector<render::Marker> markers;
   std::vector<render::PathOverlay> paths;
+  // OpenIGTLink: started and stopped from the Controls panel; the simulation thread publishes
+  IgtlView igtl_view;
+  igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl_options.port);
+  std::shared_ptr<IgtlServer> igtl;
+  auto set_igtl = [&](bool on) {
+    if (on && !igtl) {
+      std::string e;
+      igtl = IgtlServer::start(igtl_options, &e);
+      igtl_view.error = e;
+      if (igtl) igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl->port());
+      runner.post_igtl(igtl);
+    } else if (!on && igtl) {
+      runner.post_igtl(nullptr);  // the simulation thread lets go of it; the last owner joins it
+      igtl.reset();
+    }
+  };
+  if (start_igtl) set_igtl(true);
   while (!window->should_close()) {
     window->poll();
     runner.update();
     const Published& pub = runner.latest();
     const sim::Snapshot& snapshot = pub.snapshot;
+    igtl_view.running = igtl != nullptr;
+    if (igtl) {
+      igtl_view.clients = 0;
+      igtl_view.frames_dropped = 0;
+      for (const IgtlClientStats& c : igtl->clients()) {
+        igtl_view.clients += c.open;
+        igtl_view.frames_dropped += c.frames_dropped;
+      }
+    }
     UiFrame f;
+    f.igtl = &igtl_view;
     f.status = &pub.status;
     f.snapshot = &snapshot;
     f.scenario = &scenario;
@@ -334,6 +362,7 @@ int run_gui(Session& session, std::string* error) {
       pedal = !pub.status.teleop.pedal;
     }
     if (pedal) runner.post(*pedal ? RunnerCommand::PedalDown : RunnerCommand::PedalUp);
+    if (req.igtl) set_igtl(*req.igtl);
     if (preset) {
       render::apply_preset(v.camera, *preset, snapshot.needle_base.linear().col(2).cast<float>());
       reframe = true;

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "app/igtl_server.h"
 #include "app/session.h"
 #include "app/ui.h"
 #include "render/renderer.h"
@@ -37,6 +38,9 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
 /// the wheel zooms, Space starts/pauses, F frames the tissue, 1-5 pick the camera presets
 /// (front, side, top, along the needle, three-quarter), W/S/arrows/Q/E drive the needle base in
 /// manual mode. Returns 0 when closed, or 1 with `error` set when no window can be opened.
-int run_gui(Session& session, std::string* error);
+/// The Controls panel starts and stops an OpenIGTLink server with `igtl` (app/igtl_server.h);
+/// `start_igtl` starts it at launch.
+int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl = {},
+            bool start_igtl = false);
 
 }  // namespace acus::app

@@ -43,6 +43,13 @@ int main(int argc, char** argv) {
   auto* gui = cli.add_subcommand("gui", "Open the desktop window on a scenario");
   gui->add_option("scenario", gui_scenario, "Scenario file (TOML)")
       ->check(CLI::Validator(existing_file, "FILE"));
+  GuiIgtlOptions gui_igtl;
+  gui->add_option("--igtl", gui_igtl.port,
+                  "Start the OpenIGTLink server for 3D Slicer on this port at launch (18944 is "
+                  "Slicer's default; Controls starts and stops it)")
+      ->check(CLI::Range(0, 65535));
+  gui->add_option("--igtl-bind", gui_igtl.bind, "Address the OpenIGTLink server listens on")
+      ->capture_default_str();
 
   RunOptions run;
   auto* run_cmd = cli.add_subcommand("run", "Run a scenario headless and print a summary");
@@ -55,6 +62,16 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--screenshot", run.screenshot, "Write a PNG of the final state");
   run_cmd->add_option("--record", run.record,
                       "Record the session (master, slave, forces, steps) to this file for acus replay");
+  run_cmd->add_option("--igtl", run.igtl_port,
+                      "Serve OpenIGTLink on this port (3D Slicer: OpenIGTLinkIF, client, "
+                      "localhost:PORT): needle tip, base, target and EM references as TRANSFORM "
+                      "(RAS, mm), STATUS, events as STRING; a TRANSFORM 'Target' moves the target. "
+                      "The run is paced to real time")
+      ->check(CLI::Range(0, 65535));
+  run_cmd->add_option("--igtl-bind", run.igtl_bind, "Address the OpenIGTLink server listens on")
+      ->capture_default_str();
+  run_cmd->add_flag("--igtl-ct", run.igtl_ct,
+                    "With --igtl: scan the scene with the simulated CT first and serve it as IMAGE 'CT'");
   run_cmd->add_option("--width", run.width, "Screenshot width [px]")->check(CLI::Range(64, 8192));
   run_cmd->add_option("--height", run.height, "Screenshot height [px]")->check(CLI::Range(64, 8192));
 
@@ -179,5 +196,5 @@ int main(int argc, char** argv) {
   if (*master_cmd) return cmd_master(master);
   if (*slave_cmd) return cmd_slave(slave);
   if (*replay_cmd) return cmd_replay(replay);
-  return cmd_gui(gui_scenario);
+  return cmd_gui(gui_scenario, gui_igtl);
 }

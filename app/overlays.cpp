@@ -14,9 +14,13 @@ std::vector<render::Marker> session_markers(const Scenario& sc, const SessionSta
     markers.push_back({p.cast<float>(), color, radius, label});
   };
   add(sc.procedure.entry_point, {0.25f, 0.85f, 0.40f}, 0.0012f, "E");
-  for (const auto& t : sc.targets) {
-    add(t.position, {0.95f, 0.25f, 0.70f}, 0.0015f, t.name.empty() ? "T" : t.name);
+  for (size_t i = 0; i < sc.targets.size(); ++i) {
+    const Target& t = sc.targets[i];
+    // the first target may have been moved (Session::set_target, e.g. over OpenIGTLink)
+    add(i == 0 && status.target_moved ? status.target : t.position, {0.95f, 0.25f, 0.70f},
+        0.0015f, t.name.empty() ? "T" : t.name);
   }
+  if (sc.targets.empty() && status.target_moved) add(status.target, {0.95f, 0.25f, 0.70f}, 0.0015f, "T");
   for (size_t i = 0; i < status.tip_history.size(); ++i) {
     std::string label = "N";  // appended: "N" + to_string() trips GCC 12's -Wrestrict
     label.append(std::to_string(i + 1));
@@ -33,7 +37,8 @@ std::vector<render::Marker> session_markers(const Scenario& sc, const SessionSta
 std::vector<render::PathOverlay> session_paths(const Scenario& sc, const SessionStatus& status) {
   std::vector<render::PathOverlay> paths;
   const ProcedureParams& p = sc.procedure;
-  const Eigen::Vector3d end = sc.targets.empty()
+  const Eigen::Vector3d end = status.target_moved ? status.target
+                              : sc.targets.empty()
                                   ? Eigen::Vector3d(p.entry_point + p.direction.normalized() *
                                                                         p.insertion_depth)
                                   : sc.targets.front().position;

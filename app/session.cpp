@@ -148,6 +148,14 @@ void Session::step() {
   publish();
 }
 
+void Session::set_target(const Eigen::Vector3d& target) {
+  target_override_ = target;
+  const ProcedureParams& p = scenario_.procedure;
+  status_.target = target;
+  status_.target_moved = true;
+  status_.target_depth = (target - p.entry_point).dot(p.direction.normalized());
+}
+
 void Session::set_pedal(bool pressed) {
   if (!rig_ || rig_->virtual_master() == nullptr) return;
   devices::MasterButtons b;
@@ -463,8 +471,9 @@ guidance::Measurements Session::measurements(const std::optional<devices::EmSamp
   m.rotation = std::atan2(r(1, 0), r(0, 0));
   m.entry_point = entry_;
   m.insertion_direction = dir;
-  m.target = scenario_.targets.empty() ? Eigen::Vector3d(p.entry_point + dir * p.insertion_depth)
-                                       : scenario_.targets.front().position;
+  m.target = target_override_                ? *target_override_
+             : scenario_.targets.empty() ? Eigen::Vector3d(p.entry_point + dir * p.insertion_depth)
+                                         : scenario_.targets.front().position;
   if (scenario_.moreira.obstacle) {
     m.obstacles.push_back({*scenario_.moreira.obstacle, scenario_.moreira.obstacle_radius});
   }
@@ -518,6 +527,8 @@ void Session::publish() {
   status_.step = snapshot_.step;
   status_.insertion_depth = std::max(0.0, (snapshot_.needle_tip - p.entry_point).dot(dir));
   status_.target_depth = (m.target - p.entry_point).dot(dir);
+  status_.target = m.target;
+  status_.target_moved = target_override_.has_value();
   status_.last_step_seconds = snapshot_.step_seconds;
 
   // histories for the plots and overlays, thinned by halves when full

@@ -75,6 +75,8 @@ struct SessionStatus {
   int64_t step = 0;
   double insertion_depth = 0.0;      // tip depth beyond the entry point along the axis [m]
   double target_depth = 0.0;         // target depth beyond the entry point [m]
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  // the target the assistant steers to [m]
+  bool target_moved = false;         // set_target() replaced the scenario's (first) target
   guidance::Assistance assistance;   // from the tracked tip
   double last_step_seconds = 0.0;    // wall time of the last step [s]
   std::vector<std::string> log;      // warnings and notes (newest last)
@@ -130,6 +132,10 @@ class Session {
   /// Assisted or manual mode: executes the current suggestion once (at the autonomous speed
   /// limits); switches to assisted mode first. False when there is nothing to execute.
   bool apply_suggestion();
+  /// Moves the target (world frame [m]) from the next step on, e.g. from a planner over
+  /// OpenIGTLink (app/igtl_session.h); reset() keeps it. The score stays against the
+  /// scenario's target.
+  void set_target(const Eigen::Vector3d& target);
   /// Teleoperation with the virtual master: presses or releases its pedal (the clutch). In
   /// teleop mode jog() moves the virtual master's handle (by translation / motion scale).
   void set_pedal(bool pressed);
@@ -171,6 +177,7 @@ class Session {
   Eigen::Vector3d entry_ = Eigen::Vector3d::Zero();  // the entry the assistant is given: the
                                                      // scenario's, or a suggested one accepted
   bool entry_accepted_ = false;
+  std::optional<Eigen::Vector3d> target_override_;  // set_target()
   std::vector<std::string> warned_;  // assistant warnings already written to the log
   // the execution of one suggestion (assisted / autonomous), in this order: rotation, lateral
   // motion (a turn about `pivot` when set), insertion; then a pause of `settle_until`

@@ -33,6 +33,9 @@ void SimulationRunner::push(Queued q) {
 void SimulationRunner::post(RunnerCommand c) { push(c); }
 void SimulationRunner::post(const Jog& jog) { push(jog); }
 void SimulationRunner::post_record(const std::string& path) { push(RecordStart{path}); }
+void SimulationRunner::post_igtl(std::shared_ptr<IgtlServer> server) {
+  push(IgtlAttach{std::move(server)});
+}
 void SimulationRunner::post_assistant(const std::string& method) { push(AssistantChange{method}); }
 
 void SimulationRunner::publish() {
@@ -43,6 +46,7 @@ void SimulationRunner::publish() {
   p.real_time_factor = real_time_factor_;
   p.publications = ++publications_;
   buffer_.publish();
+  if (igtl_) igtl_->publish(igtl_publisher_.frame(session_.scenario(), p.snapshot, p.status));
 }
 
 void SimulationRunner::loop() {
@@ -62,12 +66,27 @@ void SimulationRunner::loop() {
       commands.swap(queue_);
     }
     bool changed = false;
+    if (igtl_) {
+      // TRANSFORMs received over OpenIGTLink, applied between steps like the commands
+      for (const IgtlIncoming& in : igtl_->take_incoming()) {
+        const std::string line = apply_igtl(session_, in, &igtl_ignored_);
+        if (!line.empty()) {
+          session_.log(line);
+          changed = true;
+        }
+      }
+    }
     for (const Queued& q : commands) {
       if (const Jog* jog = std::get_if<Jog>(&q)) {
         session_.jog(jog->translation, jog->rotation);  // takes effect at the next step;
         continue;  // the real-time clock keeps running (jogs arrive every UI frame)
       }
       changed = true;
+      if (const IgtlAttach* a = std::get_if<IgtlAttach>(&q)) {
+        igtl_ = a->server;
+        igtl_publisher_ = IgtlPublisher();
+        continue;
+      }
       if (const RecordStart* r = std::get_if<RecordStart>(&q)) {
         std::string error;
         if (!session_.start_recording(r->path, &error)) session_.log("error: " + error);

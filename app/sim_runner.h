@@ -14,6 +14,8 @@
 #include <thread>
 #include <variant>
 
+#include "app/igtl_server.h"
+#include "app/igtl_session.h"
 #include "app/session.h"
 #include "sim/core/triple_buffer.h"
 
@@ -66,6 +68,10 @@ class SimulationRunner {
   /// Queues the start of a recording into `path` (Session::start_recording; a failure goes to
   /// the session's log).
   void post_record(const std::string& path);
+  /// Queues attaching an OpenIGTLink server (app/igtl_server.h; null detaches): from then on
+  /// the simulation thread publishes a frame to it after every step and applies the
+  /// TRANSFORMs it received between steps, with the queued commands.
+  void post_igtl(std::shared_ptr<IgtlServer> server);
   /// Takes the newest published state if there is one; returns true when it changed. UI only.
   bool update() { return buffer_.update(); }
   /// The newest published state taken by update(). UI only.
@@ -86,7 +92,10 @@ class SimulationRunner {
   struct RecordStart {
     std::string path;  // Session::start_recording
   };
-  using Queued = std::variant<RunnerCommand, Jog, AssistantChange, RecordStart>;
+  struct IgtlAttach {
+    std::shared_ptr<IgtlServer> server;
+  };
+  using Queued = std::variant<RunnerCommand, Jog, AssistantChange, RecordStart, IgtlAttach>;
   void push(Queued q);
   std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};
@@ -95,6 +104,9 @@ class SimulationRunner {
   int64_t publications_ = 0;
   std::chrono::steady_clock::time_point rate_wall_;  // start of the real-time-factor window
   double rate_sim_ = 0.0;                            // simulated time at that start [s]
+  std::shared_ptr<IgtlServer> igtl_;  // simulation thread only
+  IgtlPublisher igtl_publisher_;
+  std::set<std::string> igtl_ignored_;
   std::thread thread_;             // last: started when everything else is ready
 };
 

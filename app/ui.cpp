@@ -577,7 +577,7 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   log_panel(*f.status);
 
   // right column: Forces under Controls
-  const float controls = panel_height(kControlsLines);
+  const float controls = panel_height(kControlsLines + (f.igtl ? 1.0f : 0.0f));
   const float fy = l.right_min.y + controls + l.gap;
   place(l.right_min.x, fy, l.column, std::max(panel_height(6.0f), l.right_max.y - fy), cond);
   forces_panel(f);
@@ -605,7 +605,8 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   const ImVec2 display = ImGui::GetIO().DisplaySize;
   if (display.x < kMinDisplay || display.y < kMinDisplay) return r;
   const UiLayout l = compute_layout(display.x, display.y);
-  place(l.right_min.x, l.right_min.y, l.column, panel_height(kControlsLines), ImGuiCond_Always);
+  place(l.right_min.x, l.right_min.y, l.column, panel_height(kControlsLines + (f.igtl ? 1.0f : 0.0f)),
+        ImGuiCond_Always);
   if (!ImGui::Begin("Controls", nullptr, ImGuiWindowFlags_NoResize)) {
     ImGui::End();
     return r;
@@ -678,6 +679,20 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
       if (ImGui::SmallButton("stop recording")) r.record = false;
       ImGui::SameLine();
       ImGui::TextDisabled("%s", tv.recording.c_str());
+    }
+  }
+  if (f.igtl) {
+    // OpenIGTLink server for 3D Slicer (issue 8 item 6)
+    const IgtlView& g = *f.igtl;
+    if (!g.running) {
+      if (ImGui::SmallButton("start OpenIGTLink")) r.igtl = true;
+      ImGui::SameLine();
+      ImGui::TextDisabled("%s", g.error.empty() ? g.address.c_str() : g.error.c_str());
+    } else {
+      if (ImGui::SmallButton("stop OpenIGTLink")) r.igtl = false;
+      ImGui::SameLine();
+      ImGui::TextDisabled("%s, %d client%s, %lld dropped", g.address.c_str(), g.clients,
+                          g.clients == 1 ? "" : "s", static_cast<long long>(g.frames_dropped));
     }
   }
   if (tv.enabled && f.status->mode == DriveMode::Teleop && tv.operator_kind == "virtual") {

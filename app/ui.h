@@ -44,6 +44,15 @@ void fit_camera_to_layout(const UiLayout& layout, render::OrbitCamera& camera);
 void frame_tissue(const UiLayout& layout, const sim::Snapshot& snapshot,
                   render::OrbitCamera& camera);
 
+/// The OpenIGTLink server as the Controls panel shows it (app/igtl_server.h).
+struct IgtlView {
+  bool running = false;
+  std::string address;          // "127.0.0.1:18944"
+  int clients = 0;              // connected now
+  int64_t frames_dropped = 0;   // over every client
+  std::string error;            // why it could not start
+};
+
 /// What the panels show this frame.
 struct UiFrame {
   const SessionStatus* status = nullptr;
@@ -51,6 +60,7 @@ struct UiFrame {
   const Scenario* scenario = nullptr;
   bool running = false;             // the simulation is stepping
   double real_time_factor = 0.0;    // simulated seconds per wall second (0: unknown)
+  const IgtlView* igtl = nullptr;   // the OpenIGTLink row of Controls (absent: not shown)
 };
 
 /// What the column was last laid out for; panels are placed again (overriding where the user
@@ -82,6 +92,7 @@ struct ControlRequests {
   bool apply_suggestion = false;               // "apply" clicked (assisted mode)
   std::optional<bool> record;                  // "record" (true) or "stop recording" clicked
   std::optional<bool> pedal;                   // the virtual master's pedal was set
+  std::optional<bool> igtl;                    // start (true) or stop the OpenIGTLink server
   std::optional<render::CameraPreset> preset;  // a camera preset was picked
 };
 
