@@ -47,7 +47,8 @@ acus_test(app_tests
           app/moreira_experiment_test.cpp
           app/assistant_session_test.cpp
           app/cem_planning_experiment_test.cpp
-  LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI)
+          app/igtl_server_test.cpp
+  LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI acus::openigtlink)
 add_dependencies(app_tests acus)
 
 add_subdirectory(bench)
