@@ -51,3 +51,44 @@ if(ACUS_CLANGXX)
 else()
   message(STATUS "clang++ not found: only the plain packet fuzz driver is built")
 endif()
+
+# Fuzzing of the OpenIGTLink receive path (tests/fuzz/igtl_fuzz.cpp, app/igtl_receiver.cpp),
+# the same two ways; the OpenIGTLink library itself is linked uninstrumented.
+set(ACUS_IGTL_FUZZ_SOURCES
+  ${CMAKE_CURRENT_SOURCE_DIR}/igtl_fuzz.cpp
+  ${PROJECT_SOURCE_DIR}/app/igtl_receiver.cpp)
+set(ACUS_IGTL_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/igtl_corpus)
+add_executable(igtl_fuzz_driver igtl_fuzz_driver.cpp ${ACUS_IGTL_FUZZ_SOURCES})
+target_include_directories(igtl_fuzz_driver PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(igtl_fuzz_driver PRIVATE Eigen3::Eigen acus::openigtlink)
+target_compile_options(igtl_fuzz_driver PRIVATE -fsanitize=address,undefined -fno-sanitize-recover=all -g)
+target_link_options(igtl_fuzz_driver PRIVATE -fsanitize=address,undefined)
+# the seed files are written by make_igtl_corpus.py with its own CRC-64: all 6 messages in
+# them must be accepted
+add_test(NAME igtl_fuzz_driver_smoke
+  COMMAND igtl_fuzz_driver --iterations 20000 --seed 1
+          ${ACUS_IGTL_CORPUS}/transform.bin ${ACUS_IGTL_CORPUS}/string.bin
+          ${ACUS_IGTL_CORPUS}/get_trans.bin ${ACUS_IGTL_CORPUS}/stream.bin)
+set_tests_properties(igtl_fuzz_driver_smoke PROPERTIES
+  PASS_REGULAR_EXPRESSION "4 files, 6 messages in them.*no property violated")
+add_test(NAME igtl_fuzz_driver_long COMMAND igtl_fuzz_driver --iterations 3000000 --seed 2)
+set_tests_properties(igtl_fuzz_driver_long PROPERTIES LABELS slow TIMEOUT 1800)
+
+if(ACUS_CLANGXX)
+  set(_igtl_fuzz_bin ${CMAKE_CURRENT_BINARY_DIR}/igtl_fuzz)
+  add_custom_command(OUTPUT ${_igtl_fuzz_bin}
+    COMMAND ${ACUS_CLANGXX} -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined
+            -fno-sanitize-recover=all -I${PROJECT_SOURCE_DIR} -isystem ${_eigen_inc}
+            -isystem ${OpenIGTLink_INCLUDE_DIRS}
+            ${ACUS_IGTL_FUZZ_SOURCES} ${ACUS_IGTL_LIBRARY} -o ${_igtl_fuzz_bin}
+    DEPENDS ${ACUS_IGTL_FUZZ_SOURCES} ${PROJECT_SOURCE_DIR}/app/igtl_receiver.h
+    COMMENT "Building the libFuzzer target igtl_fuzz with ${ACUS_CLANGXX}"
+    VERBATIM)
+  add_custom_target(igtl_fuzz ALL DEPENDS ${_igtl_fuzz_bin})
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus)
+  add_test(NAME igtl_fuzz_smoke
+    COMMAND ${_igtl_fuzz_bin} -seed=1 -runs=30000 ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus ${ACUS_IGTL_CORPUS})
+  add_test(NAME igtl_fuzz_long
+    COMMAND ${_igtl_fuzz_bin} -seed=2 -max_total_time=300 ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus ${ACUS_IGTL_CORPUS})
+  set_tests_properties(igtl_fuzz_long PROPERTIES LABELS slow TIMEOUT 600)
+endif()
