@@ -96,6 +96,21 @@ TEST_F(Cli, BadArgumentsExitWithTwo) {
   EXPECT_EQ(r.code, 2);
 }
 
+// the OpenIGTLink server of `acus run` (issue 8 item 6): a bad address or port exits with 2,
+// an ephemeral port serves and says where
+TEST_F(Cli, RunServesOpenIgtLinkAndRefusesBadAddresses) {
+  EXPECT_NE(run("run --help").out.find("--igtl-bind"), std::string::npos);
+  Result r = run("run assets/scenarios/default.toml --seconds 0.01 --igtl 0 --igtl-bind 300.1.1.1");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--igtl-bind: '300.1.1.1' is not an IPv4 address"), std::string::npos) << r.err;
+  r = run("run assets/scenarios/default.toml --igtl 70000");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--igtl"), std::string::npos) << r.err;
+  r = run("run assets/scenarios/default.toml --seconds 0.02 --igtl 0");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("acus: igtl: listening on 127.0.0.1:"), std::string::npos) << r.err;
+}
+
 // a preset view and a cut plane chosen on the command line give another picture
 TEST_F(Cli, ScreenshotTakesAViewAndACutPlane) {
   const fs::path a = dir_ / "a.png", b = dir_ / "b.png";
