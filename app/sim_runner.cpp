@@ -45,8 +45,8 @@ void SimulationRunner::publish() {
   p.running = running_;
   p.real_time_factor = real_time_factor_;
   p.publications = ++publications_;
-  buffer_.publish();
   if (igtl_) igtl_->publish(igtl_publisher_.frame(session_.scenario(), p.snapshot, p.status));
+  buffer_.publish();
 }
 
 void SimulationRunner::loop() {

@@ -100,13 +100,26 @@ TEST_F(Cli, BadArgumentsExitWithTwo) {
 // an ephemeral port serves and says where
 TEST_F(Cli, RunServesOpenIgtLinkAndRefusesBadAddresses) {
   EXPECT_NE(run("run --help").out.find("--igtl-bind"), std::string::npos);
-  Result r = run("run assets/scenarios/default.toml --seconds 0.01 --igtl 0 --igtl-bind 300.1.1.1");
+  const std::string small = write("small.toml", R"([scenario]
+name = "small"
+[phantom]
+size_mm = [20, 20, 20]
+[phantom.generator]
+element_size_mm = 5
+refined_size_mm = 5
+depth_size_mm = 5
+[[phantom.layers]]
+name = "gel"
+thickness_mm = 20
+young_modulus_kpa = 25
+)").string();
+  Result r = run("run '" + small + "' --seconds 0.01 --igtl 0 --igtl-bind 300.1.1.1");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--igtl-bind: '300.1.1.1' is not an IPv4 address"), std::string::npos) << r.err;
-  r = run("run assets/scenarios/default.toml --igtl 70000");
+  r = run("run '" + small + "' --igtl 70000");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--igtl"), std::string::npos) << r.err;
-  r = run("run assets/scenarios/default.toml --seconds 0.02 --igtl 0");
+  r = run("run '" + small + "' --seconds 0.02 --igtl 0");
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("acus: igtl: listening on 127.0.0.1:"), std::string::npos) << r.err;
 }

@@ -150,5 +150,47 @@ TEST(Panels, ProcedureShowsTeleoperationAndScoreWhenTeleoperated) {
   ImGui::DestroyContext(ctx);
 }
 
+// the OpenIGTLink row (issue 8 item 6) adds one line to Controls, and everything still fits
+TEST(Panels, ControlsGrowByTheOpenIgtLinkRowAndFit) {
+  ImGuiContext* ctx = ImGui::CreateContext();
+  ImGuiIO& io = ImGui::GetIO();
+  io.DisplaySize = ImVec2(1280.0f, 800.0f);
+  io.DeltaTime = 1.0f / 60.0f;
+  io.IniFilename = nullptr;
+  unsigned char* pixels = nullptr;
+  int w = 0, h = 0;
+  io.Fonts->GetTexDataAsRGBA32(&pixels, &w, &h);
+  SessionStatus status;
+  sim::Snapshot snapshot;
+  UiFrame f;
+  f.status = &status;
+  f.snapshot = &snapshot;
+  render::DrawOptions options;
+  IgtlView view;
+  view.running = true;
+  view.address = "127.0.0.1:18944";
+  view.clients = 2;
+  view.frames_dropped = 17;
+  auto controls = [&](float* height, float* scroll) {
+    for (int frame = 0; frame < 2; ++frame) {
+      ImGui::NewFrame();
+      draw_controls(f, options);
+      if (ImGui::Begin("Controls")) {
+        *height = ImGui::GetWindowHeight();
+        *scroll = ImGui::GetScrollMaxY();
+      }
+      ImGui::End();
+      ImGui::Render();
+    }
+  };
+  float plain = 0.0f, with = 0.0f, scroll_plain = -1.0f, scroll_with = -1.0f;
+  controls(&plain, &scroll_plain);
+  f.igtl = &view;
+  controls(&with, &scroll_with);
+  EXPECT_NEAR(with - plain, ImGui::GetTextLineHeightWithSpacing(), 1.0f);
+  EXPECT_EQ(scroll_with, 0.0f);  // no line clipped
+  ImGui::DestroyContext(ctx);
+}
+
 }  // namespace
 }  // namespace acus::app
