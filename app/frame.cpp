@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <iostream>
 #include <memory>
 #include <optional>
 #include <opencv2/core.hpp>
@@ -252,6 +253,7 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
       std::string e;
       igtl = IgtlServer::start(igtl_options, &e);
       igtl_view.error = e;
+      if (!igtl) std::cerr << "acus: " << e << "\n";
       if (igtl) igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl->port());
       runner.post_igtl(igtl);
     } else if (!on && igtl) {

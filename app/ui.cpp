@@ -577,7 +577,7 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   log_panel(*f.status);
 
   // right column: Forces under Controls
-  const float controls = panel_height(kControlsLines + (f.igtl ? 1.0f : 0.0f));
+  const float controls = panel_height(kControlsLines + (f.igtl ? 2.0f : 0.0f));
   const float fy = l.right_min.y + controls + l.gap;
   place(l.right_min.x, fy, l.column, std::max(panel_height(6.0f), l.right_max.y - fy), cond);
   forces_panel(f);
@@ -605,7 +605,7 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
   const ImVec2 display = ImGui::GetIO().DisplaySize;
   if (display.x < kMinDisplay || display.y < kMinDisplay) return r;
   const UiLayout l = compute_layout(display.x, display.y);
-  place(l.right_min.x, l.right_min.y, l.column, panel_height(kControlsLines + (f.igtl ? 1.0f : 0.0f)),
+  place(l.right_min.x, l.right_min.y, l.column, panel_height(kControlsLines + (f.igtl ? 2.0f : 0.0f)),
         ImGuiCond_Always);
   if (!ImGui::Begin("Controls", nullptr, ImGuiWindowFlags_NoResize)) {
     ImGui::End();
@@ -682,17 +682,16 @@ ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {
     }
   }
   if (f.igtl) {
-    // OpenIGTLink server for 3D Slicer (issue 8 item 6)
+    // OpenIGTLink server for 3D Slicer (issue 8 item 6): two lines
     const IgtlView& g = *f.igtl;
-    if (!g.running) {
-      if (ImGui::SmallButton("start OpenIGTLink")) r.igtl = true;
-      ImGui::SameLine();
-      ImGui::TextDisabled("%s", g.error.empty() ? g.address.c_str() : g.error.c_str());
+    if (ImGui::SmallButton(g.running ? "stop OpenIGTLink" : "start OpenIGTLink")) r.igtl = !g.running;
+    ImGui::SameLine();
+    ImGui::TextDisabled("%s", g.address.c_str());
+    if (g.running) {
+      ImGui::TextDisabled("%d client%s, %lld frames dropped", g.clients, g.clients == 1 ? "" : "s",
+                          static_cast<long long>(g.frames_dropped));
     } else {
-      if (ImGui::SmallButton("stop OpenIGTLink")) r.igtl = false;
-      ImGui::SameLine();
-      ImGui::TextDisabled("%s, %d client%s, %lld dropped", g.address.c_str(), g.clients,
-                          g.clients == 1 ? "" : "s", static_cast<long long>(g.frames_dropped));
+      ImGui::TextDisabled("%s", g.error.empty() ? "off (Slicer: OpenIGTLinkIF, client)" : g.error.c_str());
     }
   }
   if (tv.enabled && f.status->mode == DriveMode::Teleop && tv.operator_kind == "virtual") {

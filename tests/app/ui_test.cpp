@@ -150,8 +150,8 @@ TEST(Panels, ProcedureShowsTeleoperationAndScoreWhenTeleoperated) {
   ImGui::DestroyContext(ctx);
 }
 
-// the OpenIGTLink row (issue 8 item 6) adds one line to Controls, and everything still fits
-TEST(Panels, ControlsGrowByTheOpenIgtLinkRowAndFit) {
+// the OpenIGTLink rows (issue 8 item 6) add two lines to Controls, and everything still fits
+TEST(Panels, ControlsGrowByTheOpenIgtLinkRowsAndFit) {
   ImGuiContext* ctx = ImGui::CreateContext();
   ImGuiIO& io = ImGui::GetIO();
   io.DisplaySize = ImVec2(1280.0f, 800.0f);
@@ -187,7 +187,7 @@ TEST(Panels, ControlsGrowByTheOpenIgtLinkRowAndFit) {
   controls(&plain, &scroll_plain);
   f.igtl = &view;
   controls(&with, &scroll_with);
-  EXPECT_NEAR(with - plain, ImGui::GetTextLineHeightWithSpacing(), 1.0f);
+  EXPECT_NEAR(with - plain, 2.0f * ImGui::GetTextLineHeightWithSpacing(), 1.0f);
   EXPECT_EQ(scroll_with, 0.0f);  // no line clipped
   ImGui::DestroyContext(ctx);
 }
