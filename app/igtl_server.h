@@ -47,7 +47,7 @@ struct IgtlString {
 struct IgtlFrame {
   double time = 0.0;                    // simulated time [s]
   std::vector<IgtlTransform> transforms;
-  int status_code = 1;                  // OpenIGTLink status code (1 OK, 11 disabled, ...)
+  int status_code = 1;                  // igtl::StatusMessage code (1 OK, 2 unknown error, ...)
   std::string status_name;              // error name (at most 20 characters)
   std::string status_text;              // e.g. "t=1.234 s depth 12.3 mm"
   std::vector<IgtlString> strings;      // new since the last publication, sent once each
@@ -58,8 +58,9 @@ struct IgtlImage {
   std::string name = "CT";
   Eigen::Vector3i dims = Eigen::Vector3i::Zero();
   Eigen::Vector3d spacing_mm = Eigen::Vector3d::Ones();
-  Eigen::Matrix4d ijk_to_ras = Eigen::Matrix4d::Identity();  // voxel (0,0,0) corner convention
-                                                             // of Slicer: voxel centres, mm
+  Eigen::Matrix4d ijk_to_ras = Eigen::Matrix4d::Identity();  // Slicer's: columns axis x spacing,
+                                                             // translation the centre of voxel
+                                                             // (0,0,0) [mm]
   std::vector<int16_t> voxels;
 };
 
@@ -107,7 +108,7 @@ class IgtlServer {
   std::vector<IgtlClientStats> clients() const;
   /// Frames the server thread has packed so far.
   int64_t frames_packed() const { return frames_packed_.load(); }
-  /// Log lines (connections, closes with the reason) since the last call.
+  /// Log lines (connections, closes with the reason) since the last call (the newest 1000).
   std::vector<std::string> take_log();
 
  private:

@@ -67,6 +67,11 @@ void SimulationRunner::loop() {
     }
     bool changed = false;
     if (igtl_) {
+      // the server's connections and closes go to the Log panel too
+      for (const std::string& line : igtl_->take_log()) {
+        session_.log("igtl: " + line);
+        changed = true;
+      }
       // TRANSFORMs received over OpenIGTLink, applied between steps like the commands
       for (const IgtlIncoming& in : igtl_->take_incoming()) {
         const std::string line = apply_igtl(session_, in, &igtl_ignored_);
