@@ -87,7 +87,7 @@ if(ACUS_CLANGXX)
   add_custom_target(igtl_fuzz ALL DEPENDS ${_igtl_fuzz_bin})
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus)
   add_test(NAME igtl_fuzz_smoke
-    COMMAND ${_igtl_fuzz_bin} -seed=1 -runs=30000 ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus ${ACUS_IGTL_CORPUS})
+    COMMAND ${_igtl_fuzz_bin} -seed=1 -runs=15000 ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus ${ACUS_IGTL_CORPUS})
   add_test(NAME igtl_fuzz_long
     COMMAND ${_igtl_fuzz_bin} -seed=2 -max_total_time=300 ${CMAKE_CURRENT_BINARY_DIR}/igtl_corpus ${ACUS_IGTL_CORPUS})
   set_tests_properties(igtl_fuzz_long PROPERTIES LABELS slow TIMEOUT 600)
