@@ -9,7 +9,9 @@
 //   p_RAS = 1000 * diag(-1, -1, 1) * T_c_w * p_w
 // so a scan exported by `acus ct` and opened in Slicer lies under the streamed needle, and so
 // does the IMAGE sent over the link. With the default frame, world x is Slicer's L (R = -x),
-// y is P (A = -y), z is S.
+// y is P (A = -y), z is S. A pose's rotation R (tool to F_c) is sent as D R D, D = diag(-1,
+// -1, 1): a proper rotation whose z column (the needle axis) is the axis in RAS; the tool's own
+// x and y are flipped with the world's.
 //
 // Sent TRANSFORMs (device names): NeedleTip (at the tip, z along the tip's direction),
 // NeedleBase (the base pose), Target (the target the assistant steers to, no rotation), and
