@@ -525,6 +525,47 @@ TEST(IgtlServer, SendsTheImageWithItsCentreAndAnswersGetImage) {
   EXPECT_EQ(again.voxels, v.hu);
 }
 
+// events and log lines go out as STRING once each, also after a reset and after the log's
+// front is trimmed (it keeps its newest 200 lines)
+TEST(IgtlPublisher, SendsEachEventAndLogLineOnce) {
+  Scenario scenario;
+  sim::Snapshot snap;
+  SessionStatus status;
+  IgtlPublisher pub;
+  auto strings = [&](const std::string& name) {
+    std::vector<std::string> out;
+    for (const IgtlString& s : pub.frame(scenario, snap, status).strings) {
+      if (s.name == name) out.push_back(s.text);
+    }
+    return out;
+  };
+  sim::SimEvent contact;
+  contact.kind = "contact";
+  contact.t_s = 0.5;
+  contact.depth_m = 0.0;
+  sim::SimEvent puncture;
+  puncture.kind = "puncture";
+  puncture.layer = 1;
+  puncture.layer_name = "muscle";
+  puncture.t_s = 1.25;
+  puncture.depth_m = 0.0123;
+  snap.events = {contact, puncture};
+  status.log = {"model: 10 nodes", "warning: x"};
+  EXPECT_EQ(strings("Event"),
+            (std::vector<std::string>{"contact at t=0.500 s depth 0.00 mm",
+                                      "puncture layer 1 (muscle) at t=1.250 s depth 12.30 mm"}));
+  EXPECT_TRUE(strings("Log").empty());  // sent with the events above
+  EXPECT_TRUE(strings("Event").empty());
+  snap.events.clear();  // a reset
+  snap.events.push_back(contact);
+  EXPECT_EQ(strings("Event").size(), 1u);
+  for (int i = 0; i < 198; ++i) status.log.push_back("line " + std::to_string(i));
+  EXPECT_EQ(strings("Log").size(), 198u);
+  status.log.erase(status.log.begin(), status.log.begin() + 3);  // trimmed, then 3 new lines
+  status.log.insert(status.log.end(), {"a", "b", "c"});
+  EXPECT_EQ(strings("Log"), (std::vector<std::string>{"a", "b", "c"}));
+}
+
 TEST(IgtlServer, RefusesABadBindAddress) {
   IgtlServerOptions o;
   o.bind = "localhost:1";
