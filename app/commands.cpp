@@ -76,6 +76,11 @@ int cmd_gui(const std::string& scenario) {
   // a teleoperated scenario: the window's keys drive a virtual master
   SessionOptions gui_options;
   gui_options.operator_kind = "virtual";
+  // the window: the device ticks on their own 1 kHz thread (app/teleop_rig.h, DeviceClock)
+  const char* display_env = std::getenv("DISPLAY");
+  const char* wayland_env = std::getenv("WAYLAND_DISPLAY");
+  gui_options.device_thread = (display_env != nullptr && *display_env != '\0') ||
+                              (wayland_env != nullptr && *wayland_env != '\0');
   auto session = open_session(scenario, &code, gui_options);
   if (!session) return code;
   const char* display = std::getenv("DISPLAY");

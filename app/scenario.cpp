@@ -1009,7 +1009,8 @@ void read_waypoint(const Reader& t, devices::OperatorWaypoint& w, const devices:
 void read_teleop(const Reader& t, TeleopParams& tp) {
   t.allow_only({"operator", "robot", "device_rate_hz", "motion_scale", "rotation_scale",
                 "force_scale", "force_limit_n", "reaction_delay_ms", "max_speed_mm_s",
-                "tremor_amplitude_mm", "seed", "waypoints"});
+                "tremor_amplitude_mm", "seed", "waypoints", "guide_range_mm", "guide_speed_mm_s",
+                "guide_acceleration_mm_s2"});
   tp.enabled = true;
   std::size_t choice = 0;
   if (t.get_choice("operator", choice, {"scripted", "virtual"})) {
@@ -1027,6 +1028,16 @@ void read_teleop(const Reader& t, TeleopParams& tp) {
   t.get_number("max_speed_mm_s", tp.op.max_speed, units::kMm, Range::above(0).at_most(2000));
   t.get_number("tremor_amplitude_mm", tp.op.tremor_amplitude, units::kMm, Range::at_least(0).at_most(10));
   t.get_integer("seed", tp.op.seed, Range::at_least(0));
+  // the needle driver's lateral guide (seed 003): a symmetric range, speed and acceleration
+  devices::JointParams& guide = tp.needle_driver.guide;
+  double half = guide.max;
+  if (t.get_number("guide_range_mm", half, units::kMm, Range::above(0).at_most(200))) {
+    guide.min = -half;
+    guide.max = half;
+  }
+  t.get_number("guide_speed_mm_s", guide.max_speed, units::kMm, Range::above(0).at_most(500));
+  t.get_number("guide_acceleration_mm_s2", guide.max_acceleration, units::kMm,
+               Range::above(0).at_most(10000));
   const std::vector<Reader> points = t.tables("waypoints", Need::Optional, 2, 10000);
   for (const Reader& w : points) {
     const devices::OperatorWaypoint* prev = tp.op.path.empty() ? nullptr : &tp.op.path.back();

@@ -13,6 +13,7 @@
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
 #include "devices/haptic_master.h"
+#include "devices/needle_driver.h"
 #include "sim/model.h"
 
 namespace acus::app {
@@ -45,6 +46,7 @@ struct TeleopParams {
   devices::MasterParams master;            // workspace and force limit of the master
   devices::ScriptedOperatorParams op;      // delay, speed, tremor; path from [[teleop.waypoints]]
   bool path_from_procedure = true;         // no waypoints: the path is derived from [procedure]
+  devices::NeedleDriverParams needle_driver;  // joints of robot = "needle-driver" (guide_* keys)
 };
 
 /// [dorileo]: seed 001's steering protocol (app/experiments/dorileo_steering.cpp). The method's

@@ -89,6 +89,8 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
   if (drive == "assisted") s->status_.mode = DriveMode::Assisted;
   if (drive == "autonomous") s->status_.mode = DriveMode::Autonomous;
   s->status_.scenario_name = scenario.name;
+  if (s->rig_) s->rig_->set_drive(s->robot_drive());
+  s->start_device_thread();
   for (const auto& w : warnings) s->status_.log.push_back("warning: " + w);
   s->status_.log.push_back("model: " + std::to_string(s->sim_->model().mesh.nodes.cols()) +
                            " nodes, " + std::to_string(s->sim_->model().mesh.tets.size()) +
@@ -105,8 +107,65 @@ bool Session::make_rig(std::string* error) {
     master = std::make_unique<devices::RecordedMaster>(*options_.recorded, scenario_.teleop.master);
     kind = "recorded";
   }
+  rig_.reset();  // an old rig's device thread stops first
   rig_ = TeleopRig::create(scenario_, scripted_start(), std::move(master), kind, error);
   return rig_ != nullptr;
+}
+
+void Session::start_device_thread() {
+  if (!rig_ || !options_.device_thread || lockstep_for_recording_) return;
+  rig_->start_thread(sim_->state().time, options_.device_loop);
+}
+
+RobotDrive Session::robot_drive() const {
+  if (!rig_) return RobotDrive::None;
+  if (status_.mode == DriveMode::Teleop) return RobotDrive::Teleop;
+  // the needle driver carries the base in every other mode (its joints, limits and lateral
+  // guide execute what the session commands); the Raven arm only under teleoperation
+  return rig_->can_drive_directly() ? RobotDrive::Direct : RobotDrive::None;
+}
+
+// Direct drive: the needle driver reaches insertion, roll and the lateral guide (the robot
+// base's z, twist and x); a base target off the guide's line (robot y) or tilted, or beyond a
+// joint range, is noted once in the log (the robot follows the reachable part, clamped).
+void Session::note_unreachable(const Pose& want) {
+  auto once = [this](const std::string& kind, const std::string& line) {
+    if (std::find(direct_warned_.begin(), direct_warned_.end(), kind) != direct_warned_.end()) return;
+    direct_warned_.push_back(kind);
+    char t[32];
+    std::snprintf(t, sizeof(t), "%.2f s: ", sim_->state().time);
+    status_.log.push_back(t + line);
+  };
+  const Pose tool = rig_->world_from_robot().inverse() * want;
+  const double off = std::abs(tool.translation().y());
+  const double tilt = std::acos(std::clamp(tool.linear()(2, 2), -1.0, 1.0));
+  if (off > 1e-4 || tilt > 1e-3) {
+    char line[200];
+    std::snprintf(line, sizeof(line),
+                  "needle driver: a base target %.1f mm off the guide's line and tilted %.1f deg "
+                  "is not reachable: insertion, roll and guide follow it",
+                  units::to_mm(off), units::to_deg(tilt));
+    once("unreachable", line);
+  }
+  if (status_.teleop.direct_clamped) {
+    once("clamped", "needle driver: a base target beyond a joint range was clamped (insertion, "
+                    "guide: [teleop] guide_range_mm)");
+  }
+}
+
+void Session::refresh_devices() {
+  if (!devices_threaded()) return;
+  rig_->sync(snapshot_);
+  publish_devices();
+}
+
+void Session::publish_devices() {
+  if (!rig_) return;
+  const std::string recording = status_.teleop.recording;
+  status_.teleop = rig_->view();
+  status_.teleop.recording = recording;
+  status_.devices.device_thread = rig_->threaded();
+  status_.devices.loop = rig_->loop_stats();
 }
 
 Pose Session::scripted_start() const {
@@ -136,11 +195,27 @@ void Session::step() {
   const double h = sim_->model().solver.time_step;
   sim::StepInputs in;
   const double t = sim_->state().time + h;
-  const bool teleop = status_.mode == DriveMode::Teleop && rig_;
-  // teleoperation: the device ticks of (t - h, t] first, then the base where the tool is
-  if (teleop) rig_->advance_to(t, snapshot_, recorder_.get());
   if (status_.mode == DriveMode::Autonomous || exec_.active) execute(h);
-  in.needle_base = commanded_base(t);
+  const RobotDrive drive = robot_drive();
+  if (drive == RobotDrive::None) {
+    in.needle_base = commanded_base(t);
+  } else {
+    // the robot carries the base: the device ticks of (t - h, t] first (lock-step), or the
+    // device thread's newest state, then the base where the tool is
+    rig_->set_drive(drive);
+    if (drive == RobotDrive::Direct) {
+      const Pose want = commanded_base(t);
+      rig_->command_base(want);
+      note_unreachable(want);
+    }
+    if (rig_->threaded()) {
+      rig_->sync(snapshot_);
+    } else {
+      rig_->advance_to(t, snapshot_, recorder_.get());
+    }
+    in.needle_base = rig_->needle_base();
+  }
+  const bool teleop = rig_ && drive != RobotDrive::None;
   const bool was_paused = sim_->paused();
   sim_->step(in);
   if (teleop) rig_->publish(*sim_);
@@ -156,6 +231,13 @@ void Session::set_pedal(bool pressed) {
 }
 
 bool Session::start_recording(const std::string& path, std::string* error) {
+  if (devices_threaded()) {
+    // a recording must replay bit for bit: the device ticks go back to lock-step, from t = 0
+    lockstep_for_recording_ = true;
+    status_.log.push_back("recording: the session restarts with the device ticks in lock-step "
+                          "(a recording must replay exactly)");
+    reset();
+  }
   RecordingHeader h;
   h.acus_version = "acus 0.1.0";
   h.scenario_path = scenario_.path;
@@ -178,6 +260,7 @@ bool Session::finish_recording(std::string* error) {
   status_.log.push_back("recording written: " + recorder_->path());
   recorder_.reset();
   status_.teleop.recording.clear();
+  lockstep_for_recording_ = false;  // the device thread again from the next reset
   return ok;
 }
 
@@ -215,6 +298,7 @@ void Session::set_mode(DriveMode mode) {
   status_.execution.settling = false;
   status_.execution.what.clear();
   status_.mode = mode;
+  if (rig_) rig_->set_drive(robot_drive());
   const char* what = "scripted insertion";
   switch (mode) {
     case DriveMode::Manual: what = "manual mode: the keyboard drives the needle"; break;
@@ -389,8 +473,7 @@ void Session::jog(const Eigen::Vector3d& translation, double rotation) {
   if (status_.mode == DriveMode::Teleop && rig_ && rig_->virtual_master()) {
     // the handle moves so that the tool would move by `translation`: master = robot axes here
     devices::VirtualMaster& m = *rig_->virtual_master();
-    const devices::MasterSample now = m.read(sim_->state().time);
-    Pose p = now.pose;
+    Pose p = m.pose();  // not read(): that is the device thread's
     const Eigen::Matrix3d robot_from_world = scripted_start().linear().transpose();
     p.translation() += robot_from_world * translation / scenario_.teleop.motion_scale;
     p.linear() = p.linear() * Eigen::AngleAxisd(rotation, Eigen::Vector3d::UnitZ()).matrix();
@@ -441,7 +524,10 @@ void Session::reset_with(std::unique_ptr<guidance::Assistant> assistant) {
   if (rig_) {
     std::string error;
     make_rig(&error);  // it was made from the same scenario once: it cannot fail now
+    rig_->set_drive(robot_drive());
+    start_device_thread();
   }
+  direct_warned_.clear();
   score_.reset();
   publish();
 }
@@ -570,11 +656,7 @@ void Session::publish() {
                                   : std::nullopt);
   }
   status_.score = score_->score();
-  if (rig_) {
-    const std::string recording = status_.teleop.recording;
-    status_.teleop = rig_->view();
-    status_.teleop.recording = recording;
-  }
+  publish_devices();
   if (recorder_ && snapshot_.step > 0) {
     StepRecord r;
     r.step = snapshot_.step;

@@ -41,6 +41,10 @@ struct ExecutionView {
 struct SessionOptions {
   std::string operator_kind;  // teleoperation master: "" the scenario's, "scripted", "virtual"
   std::optional<std::vector<devices::MasterSample>> recorded;  // replay these master readings
+  // [teleop]: run the device ticks on their own 1 kHz thread (DeviceClock::Thread, the GUI)
+  // instead of in lock-step with the steps (reproducible: acus run, replays, tests)
+  bool device_thread = false;
+  devices::DeviceLoopParams device_loop;  // its settings (the period is the scenario's)
 };
 
 /// One reading of the base force, for the Forces plots.
@@ -66,6 +70,8 @@ struct DevicesView {
   bool has_ft = false;
   devices::FtSample ft;                     // the newest reading
   Eigen::Vector3d ft_bias = Eigen::Vector3d::Zero();  // the sensor's current bias [N]
+  bool device_thread = false;               // [teleop] ticks on their own thread (else lock-step)
+  devices::DeviceLoopStats loop;            // that thread's period statistics (device_thread)
 };
 
 /// Numbers the panels show, gathered after each step.
@@ -143,6 +149,14 @@ class Session {
   void log(const std::string& line) { status_.log.push_back(line); }
   /// The teleoperation rig, null without [teleop].
   const TeleopRig* teleop() const { return rig_.get(); }
+  /// True when the device ticks run on their own thread now (SessionOptions::device_thread;
+  /// a recording switches back to lock-step).
+  bool devices_threaded() const { return rig_ && rig_->threaded(); }
+  /// Takes the device thread's newest robot state and loop statistics into the status without
+  /// stepping (a paused simulation's panels stay live); no-op in lock-step.
+  void refresh_devices();
+  /// What the device ticks drive in the current mode (app/teleop_rig.h).
+  RobotDrive robot_drive() const;
 
   const sim::Snapshot& snapshot() const { return snapshot_; }
   const SessionStatus& status() const { return status_; }
@@ -159,6 +173,9 @@ class Session {
   bool latch(const guidance::Assistance& a);
   guidance::Measurements measurements(const std::optional<devices::EmSample>& fresh) const;
   bool make_rig(std::string* error);
+  void start_device_thread();
+  void note_unreachable(const Pose& want);
+  void publish_devices();
   void publish();
 
   Scenario scenario_;
@@ -193,6 +210,8 @@ class Session {
   std::unique_ptr<ScoreKeeper> score_;
   std::unique_ptr<RecordingWriter> recorder_;
   size_t events_recorded_ = 0;           // snapshot events already written to the recording
+  bool lockstep_for_recording_ = false;  // a recording asked for lock-step ticks (until reset)
+  std::vector<std::string> direct_warned_;  // Direct-drive notes already logged
 };
 
 }  // namespace acus::app

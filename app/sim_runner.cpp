@@ -8,6 +8,7 @@ namespace acus::app {
 namespace {
 using Clock = std::chrono::steady_clock;
 constexpr double kMaxLagSeconds = 0.25;  // a simulation slower than real time drops the backlog
+constexpr std::chrono::milliseconds kDeviceRefresh{100};  // paused: device panels refreshed
 }  // namespace
 
 SimulationRunner::SimulationRunner(Session& session, bool running, Pacing pacing)
@@ -51,6 +52,7 @@ void SimulationRunner::loop() {
   rate_sim_ = session_.snapshot().time;
   double sim_clock = session_.snapshot().time;  // where real time says the simulation should be
   auto last = Clock::now();
+  auto last_refresh = last;
   while (!stop_) {
     // commands, between steps
     std::deque<Queued> commands;
@@ -108,6 +110,12 @@ void SimulationRunner::loop() {
       real_time_factor_ = 0.0;
       rate_wall_ = now;
       rate_sim_ = session_.snapshot().time;
+      // the device thread keeps ticking: its state and statistics stay live in the panels
+      if (session_.devices_threaded() && now - last_refresh >= kDeviceRefresh) {
+        session_.refresh_devices();
+        last_refresh = now;
+        changed = true;
+      }
       if (changed) publish();
       continue;
     }

@@ -83,7 +83,7 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
 
   // the robot
   if (tp.robot == "needle-driver") {
-    devices::NeedleDriverParams np;
+    const devices::NeedleDriverParams np = tp.needle_driver;
     if (needed > np.insertion.max + 1e-12) {
       if (error) {
         *error = scenario.path + ": procedure: standoff_mm + insertion_depth_mm = " +
@@ -93,6 +93,7 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
       return nullptr;
     }
     rig->robot_ = std::make_unique<devices::NeedleDriver>(np);
+    rig->direct_capable_ = true;
   } else if (tp.robot == "raven") {
     // the remote centre of motion on the entry point, the tool axis along the insertion; the
     // insertion joint starts where the needle base is at the scripted start pose
@@ -181,23 +182,119 @@ void TeleopRig::describe(RecordingHeader& h) const {
   h.joint_count = static_cast<uint32_t>(robot_->joint_count());
 }
 
-Pose TeleopRig::needle_base() const { return world_from_robot_ * robot_->tool_pose(); }
+TeleopRig::~TeleopRig() { stop_thread(); }
+
+void TeleopRig::set_drive(RobotDrive drive) {
+  if (drive == RobotDrive::Direct && !direct_capable_) drive = RobotDrive::None;
+  drive_.store(drive, std::memory_order_relaxed);
+}
+
+void TeleopRig::command_base(const Pose& world_base) {
+  const Pose tool = world_from_robot_.inverse() * world_base;
+  if (loop_) {
+    direct_in_.write_slot() = tool;
+    direct_in_.publish();
+  } else {
+    direct_target_ = tool;
+  }
+}
+
+Pose TeleopRig::needle_base() const {
+  return loop_ ? synced_base_ : world_from_robot_ * robot_->tool_pose();
+}
+
+bool TeleopRig::engaged_in_last_advance() {
+  return loop_ ? engaged_since_sync_.exchange(false) : engaged_last_;
+}
 
 void TeleopRig::advance_to(double t, const sim::Snapshot& world, RecordingWriter* recorder) {
   engaged_last_ = false;
   // tick n is at n · period; llround keeps t = k·h from losing a tick to rounding
   const int64_t last = std::llround(t / period_);
-  for (; next_tick_ <= last; ++next_tick_) tick(next_tick_, world, recorder);
+  if (drive() == RobotDrive::Direct && direct_target_) {
+    robot_->command(*direct_target_);
+    direct_target_.reset();
+  }
+  for (; next_tick_ <= last; ++next_tick_) {
+    tick(next_tick_, static_cast<double>(next_tick_) * period_, world, recorder, view_);
+  }
 }
 
-void TeleopRig::tick(int64_t n, const sim::Snapshot& world, RecordingWriter* recorder) {
-  const double now = static_cast<double>(n) * period_;
-  teleop_master_->tick(now);
-  teleop_slave_->tick(now);
+void TeleopRig::start_thread(double sim_time, devices::DeviceLoopParams params) {
+  if (loop_) return;
+  synced_base_ = world_from_robot_ * robot_->tool_pose();
+  thread_view_ = view_;
+  thread_world_.time = sim_time;
+  thread_tick_ = next_tick_ - 1;
+  // the device clock continues the simulated time from here
+  clock_offset_ = devices::monotonic_now() - sim_time;
+  params.period = period_;
+  loop_ = std::make_unique<devices::DeviceLoop>(params, [this](double now) { thread_tick(now); });
+  loop_->start();
+}
+
+void TeleopRig::stop_thread() {
+  if (!loop_) return;
+  loop_->stop();
+  loop_.reset();
+}
+
+devices::DeviceLoopStats TeleopRig::loop_stats() const {
+  return loop_ ? loop_->stats() : devices::DeviceLoopStats{};
+}
+
+void TeleopRig::sync(const sim::Snapshot& world) {
+  WorldInput& w = world_in_.write_slot();
+  w.time = world.time;
+  w.needle_base = world.needle_base;
+  w.base_force = world.base_force;
+  w.base_torque = world.base_torque;
+  world_in_.publish();
+  if (out_.update()) {
+    const DeviceOutput& o = out_.read();
+    synced_base_ = o.needle_base;
+    const std::string recording = view_.recording;
+    view_ = o.view;
+    view_.recording = recording;
+  }
+}
+
+// One tick on the device thread: the newest inputs from the simulation thread, the tick on
+// the device clock, the robot's pose and the view back.
+void TeleopRig::thread_tick(double wall) {
+  const double now = wall - clock_offset_;
+  if (world_in_.update()) {
+    const WorldInput& w = world_in_.read();
+    thread_world_.time = w.time;
+    thread_world_.needle_base = w.needle_base;
+    thread_world_.base_force = w.base_force;
+    thread_world_.base_torque = w.base_torque;
+  }
+  if (direct_in_.update() && drive() == RobotDrive::Direct) robot_->command(direct_in_.read());
+  engaged_last_ = false;
+  tick(++thread_tick_, now, thread_world_, nullptr, thread_view_);
+  if (engaged_last_) engaged_since_sync_.store(true, std::memory_order_relaxed);
+  DeviceOutput& o = out_.write_slot();
+  o.needle_base = world_from_robot_ * robot_->tool_pose();
+  o.view = thread_view_;  // the slot's vectors keep their capacity: no allocation after the first
+  out_.publish();
+}
+
+void TeleopRig::tick(int64_t n, double now, const sim::Snapshot& world, RecordingWriter* recorder,
+                     TeleopView& v) {
+  switch (drive()) {
+    case RobotDrive::Teleop:
+      teleop_master_->tick(now);
+      teleop_slave_->tick(now);
+      break;
+    case RobotDrive::Direct:
+      robot_->step(period_);  // the same controller cycle as under TeleopSlave
+      break;
+    case RobotDrive::None: break;
+  }
   const std::optional<devices::FtSample> ft = sensor_->sample(world, now);
   engaged_last_ = engaged_last_ || teleop_slave_->state() == devices::SafetyState::kEngaged;
 
-  TeleopView& v = view_;
   const devices::TeleopMasterStatus& ms = teleop_master_->status();
   const devices::TeleopSlaveStatus& ss = teleop_slave_->status();
   v.state = teleop_slave_->state();
@@ -211,7 +308,8 @@ void TeleopRig::tick(int64_t n, const sim::Snapshot& world, RecordingWriter* rec
   v.commands_applied = ss.commands_applied;
   v.clamped_commands = ss.clamped_commands;
   v.watchdog_trips = ss.watchdog_trips;
-  v.fault = ss.fault;
+  v.fault = ss.fault.empty() ? robot_->status().fault : ss.fault;
+  v.direct_clamped = robot_->status().clamped;
   if (ft) {
     v.has_ft = true;
     v.ft = *ft;

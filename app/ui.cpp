@@ -129,9 +129,9 @@ void teleop_rows(const SessionStatus& status) {
     ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
     const std::string state(devices::to_string(t.state));
     row("safety", "%s%s", state.c_str(), t.pedal ? ", pedal down" : "");
-    if (t.joints.size() >= 2 && t.robot == "needle-driver") {
-      row("insertion, roll", "%.1f mm, %.0f deg", units::to_mm(t.joints[0]),
-          units::to_deg(t.joints[1]));
+    if (t.joints.size() >= 3 && t.robot == "needle-driver") {
+      row("insert, roll, guide", "%.1f mm, %.0f deg, %.1f mm", units::to_mm(t.joints[0]),
+          units::to_deg(t.joints[1]), units::to_mm(t.joints[2]));
     }
     row("master force", "%.2f N", t.master_force.norm());
     if (!t.fault.empty()) row("fault", "%s", t.fault.c_str());
@@ -501,17 +501,33 @@ void devices_contents(const UiFrame& f) {
     }
     const TeleopView& t = f.status->teleop;
     if (t.enabled) {
-      row("device ticks", "%lld (lock-step, %s)", static_cast<long long>(t.ticks),
-          t.robot.c_str());
+      row("device ticks", "%lld (%s, %s)", static_cast<long long>(t.ticks),
+          d.device_thread ? "own thread" : "lock-step", t.robot.c_str());
       row("  commands", "%llu applied, %llu clamped", static_cast<unsigned long long>(t.commands_applied),
           static_cast<unsigned long long>(t.clamped_commands));
       row("  watchdog trips", "%llu", static_cast<unsigned long long>(t.watchdog_trips));
+      if (d.device_thread) {
+        // the 1 kHz loop's own period measurement (devices/device_loop.h)
+        const devices::DeviceLoopStats& l = d.loop;
+        row("  scheduler", "%s", l.realtime ? "SCHED_FIFO" : "normal (no SCHED_FIFO)");
+        if (l.period.count > 0) {
+          row("  period p50/p99", "%.3f / %.3f ms", 1e3 * l.period.p50, 1e3 * l.period.p99);
+          row("  p99.9 / max", "%.3f / %.3f ms", 1e3 * l.period.p999, 1e3 * l.period.max);
+          row("  late > 1 ms", "%llu of %llu ticks (%llu skipped)",
+              static_cast<unsigned long long>(l.late), static_cast<unsigned long long>(l.ticks),
+              static_cast<unsigned long long>(l.skipped));
+        } else {
+          row_missing("  period", "no ticks yet");
+        }
+      }
     }
     ImGui::EndTable();
   }
-  ImGui::TextDisabled("The GUI runs the device ticks in lock-step with the");
-  ImGui::TextDisabled("simulation; the real-time 1 kHz loop's period is");
-  ImGui::TextDisabled("measured by acus_teleop_bench (README, Performance).");
+  if (f.status->teleop.enabled && !d.device_thread) {
+    ImGui::TextDisabled("Lock-step: the device ticks run with the simulation");
+    ImGui::TextDisabled("steps (reproducible: recordings, headless runs);");
+    ImGui::TextDisabled("the GUI window runs them on their own 1 kHz thread.");
+  }
 }
 
 void forces_panel(const UiFrame& f) {

@@ -75,6 +75,11 @@ void VirtualMaster::set_buttons(const MasterButtons& buttons) {
   pending_.buttons = buttons;
 }
 
+Pose VirtualMaster::pose() const {
+  std::lock_guard lock(mutex_);
+  return pending_.pose;
+}
+
 MasterSample VirtualMaster::read(double now) {
   std::unique_lock lock(mutex_, std::try_to_lock);
   if (lock.owns_lock()) last_ = pending_;

@@ -92,10 +92,12 @@ class VirtualMaster : public SimulatedMaster {
   void set_grasp(double grasp);
   /// Sets the buttons.
   void set_buttons(const MasterButtons& buttons);
+  /// The handle pose last set (any thread but the device thread's read()).
+  Pose pose() const;
   MasterSample read(double now) override;
 
  private:
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   MasterSample pending_;   // guarded by mutex_
   MasterSample last_;      // device thread only
 };

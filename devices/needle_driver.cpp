@@ -7,7 +7,14 @@
 namespace acus::devices {
 
 NeedleDriver::NeedleDriver(const NeedleDriverParams& p)
-    : joints_{JointServo(p.insertion), JointServo(p.rotation)} {}
+    : joints_{JointServo(p.insertion), JointServo(p.rotation), JointServo(p.guide)} {}
+
+Pose needle_driver_forward(const Eigen::Vector3d& q) {
+  Pose p = Pose::Identity();
+  p.translation() = Eigen::Vector3d(q[2], 0.0, q[0]);
+  p.linear() = Eigen::AngleAxisd(q[1], Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return p;
+}
 
 std::string NeedleDriver::joint_name(int i) const {
   return joints_[static_cast<size_t>(i)].params().name;
@@ -22,7 +29,8 @@ bool NeedleDriver::command(const Pose& tool_target) {
   const double d = std::remainder(twist - last, 2.0 * std::numbers::pi);
   const bool c0 = joints_[0].set_target(tool_target.translation().z());
   const bool c1 = joints_[1].set_target(last + d);
-  status_.clamped = c0 || c1;
+  const bool c2 = joints_[2].set_target(tool_target.translation().x());
+  status_.clamped = c0 || c1 || c2;
   return status_.clamped;
 }
 
@@ -35,14 +43,19 @@ void NeedleDriver::reset() { reset_all(joints_, status_); }
 void NeedleDriver::step(double dt) { step_all(joints_, status_, dt); }
 
 Pose NeedleDriver::tool_pose() const {
-  Pose p = Pose::Identity();
-  p.translation() = Eigen::Vector3d(0.0, 0.0, joints_[0].position());
-  p.linear() = Eigen::AngleAxisd(joints_[1].position(), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  return p;
+  return needle_driver_forward(
+      Eigen::Vector3d(joints_[0].position(), joints_[1].position(), joints_[2].position()));
 }
 
 Eigen::VectorXd NeedleDriver::joint_positions() const {
-  return Eigen::Vector2d(joints_[0].position(), joints_[1].position());
+  return Eigen::Vector3d(joints_[0].position(), joints_[1].position(), joints_[2].position());
+}
+
+void NeedleDriver::place(const Eigen::Vector3d& q) {
+  for (size_t i = 0; i < joints_.size(); ++i) {
+    joints_[i] = JointServo(joints_[i].params(), q[static_cast<Eigen::Index>(i)]);
+  }
+  status_ = {};
 }
 
 }  // namespace acus::devices

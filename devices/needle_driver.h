@@ -1,8 +1,12 @@
 #pragma once
 // Simulated needle driver (seed 003: a 2-DOF driver, insertion and axial rotation, carried by a
 // lateral guide): joint 0 translates the needle along the tool z axis, joint 1 rotates it about
-// that axis. The tool frame is Translation(0, 0, insertion) · Rot_z(rotation) in the robot base
-// frame; the lateral guide's placement is the caller's base pose (not moved here yet).
+// that axis, joint 2 (the lateral guide) translates the whole driver along the robot base's x
+// axis, perpendicular to the insertion. Forward kinematics, robot base frame:
+//
+//   tool = Translation(guide, 0, insertion) · Rot_z(rotation)      (q = insertion, rotation, guide)
+//
+// The base frame's y axis and tilts of the needle axis are not reachable by this robot.
 
 #include <array>
 
@@ -16,17 +20,22 @@ struct NeedleDriverParams {
   JointParams insertion{"insertion", 0.0, 0.110, 0.050, 0.5, 0.005, 0.002};
   JointParams rotation{"rotation", -6.283185307179586, 6.283185307179586, 6.283, 60.0, 0.005,
                        0.05};
+  // the lateral guide: ±40 mm across the insertion axis, 20 mm/s, 0.2 m/s² (a lead-screw stage)
+  JointParams guide{"guide", -0.040, 0.040, 0.020, 0.2, 0.005, 0.002};
 };
+
+/// The tool pose for joints q = (insertion, rotation, guide) (forward kinematics).
+Pose needle_driver_forward(const Eigen::Vector3d& q);
 
 /// The needle driver (see the file comment).
 class NeedleDriver : public SlaveRobot {
  public:
   explicit NeedleDriver(const NeedleDriverParams& p = {});
-  int joint_count() const override { return 2; }
+  int joint_count() const override { return 3; }
   std::string joint_name(int i) const override;
-  /// Takes the target's z translation as the insertion and its twist about z as the rotation
-  /// (unwrapped next to the previous rotation target); x, y and the other rotations are not
-  /// reachable by this robot and are ignored.
+  /// Takes the target's z translation as the insertion, its x translation as the guide and its
+  /// twist about z as the rotation (unwrapped next to the previous rotation target); y and the
+  /// other rotations are not reachable by this robot and are ignored.
   bool command(const Pose& tool_target) override;
   void hold() override;
   void emergency_stop() override;
@@ -38,9 +47,12 @@ class NeedleDriver : public SlaveRobot {
   /// Direct joint access (tests, fault injection).
   JointServo& joint(int i) { return joints_[static_cast<size_t>(i)]; }
   const JointServo& joint(int i) const { return joints_[static_cast<size_t>(i)]; }
+  /// Re-mounts the simulated driver at joint positions `q` (clamped to the ranges), at rest:
+  /// the session picks up a needle the robot did not carry so far (app/teleop_rig.h).
+  void place(const Eigen::Vector3d& q);
 
  private:
-  std::array<JointServo, 2> joints_;
+  std::array<JointServo, 3> joints_;
   SlaveStatus status_;
 };
 

@@ -118,7 +118,7 @@ TEST_F(TeleopSession, RecordsEveryTickAndStep) {
   }
   EXPECT_EQ(r.header.robot, "needle-driver");
   EXPECT_EQ(r.header.operator_kind, "scripted");
-  EXPECT_EQ(r.header.joint_count, 2u);
+  EXPECT_EQ(r.header.joint_count, 3u);
   EXPECT_EQ(r.header.scenario_text, kScenario);
   EXPECT_FALSE(r.events.empty());  // contact, puncture
   // the force sensor samples every tick (1 kHz)
@@ -301,6 +301,37 @@ TEST(TeleopRig, RavenArmPivotsTheNeedleAboutTheEntryPoint) {
   // the tool moved 6 mm sideways at about 150 mm from the centre
   EXPECT_NEAR(tilt, std::atan(0.006 / 0.134), 0.01);
   EXPECT_GT(s->status().insertion_depth, 0.010);
+}
+
+// The needle driver's lateral guide (seed 003): sideways master motion along the robot's x axis
+// moves the guide joint by motion scale × that motion, and the needle base with it, without
+// tilting the needle.
+TEST(TeleopRig, SidewaysMasterMotionMovesTheNeedleDriversGuide) {
+  std::string text = kScenario;
+  // the handle also moves 12 mm along +x: 6 mm at the tool (scale 0.5)
+  const std::string from = "time_s = 1.4\nposition_mm = [0, 0, 18]";
+  text.replace(text.find(from), from.size(), "time_s = 1.4\nposition_mm = [12, 0, 18]");
+  const std::string hold = "time_s = 1.8\nposition_mm = [0, 0, 18]";
+  text.replace(text.find(hold), hold.size(), "time_s = 1.8\nposition_mm = [12, 0, 18]");
+  const ScenarioLoad load = parse_scenario(text, "guide.toml");
+  ASSERT_TRUE(load.ok()) << load.error;
+  std::string error;
+  auto s = Session::create(*load.scenario, &error);
+  ASSERT_TRUE(s) << error;
+  const Pose start = s->snapshot().needle_base;
+  for (int i = 0; i < 190; ++i) s->step();
+  const TeleopView& v = s->status().teleop;
+  ASSERT_EQ(v.joints.size(), 3u);
+  ASSERT_EQ(v.joint_names[2], "guide");
+  EXPECT_EQ(v.fault, "");
+  // 6 mm, to the tremor (0.1 mm per axis at the master) and the operator's lag
+  EXPECT_NEAR(v.joints[2], 0.006, 3e-4);
+  // the base moved along the robot base's x axis by the guide, and kept its axis
+  const Pose& b = s->snapshot().needle_base;
+  const Eigen::Vector3d d = b.translation() - start.translation();
+  EXPECT_NEAR(d.dot(start.linear().col(0)), v.joints[2], 1e-9);
+  EXPECT_NEAR(d.dot(start.linear().col(1)), 0.0, 1e-12);
+  EXPECT_NEAR((b.linear().col(2) - start.linear().col(2)).norm(), 0.0, 1e-12);
 }
 
 TEST(TeleopRig, DerivedPathClutchesWhenTheStrokeIsLongerThanTheMaster) {

@@ -96,13 +96,16 @@ TEST(NeedleDriver, ToolPoseFollowsTheJointsAndRotationUnwraps) {
   for (int k = 1; k <= 3; ++k) {
     t.linear() = Eigen::AngleAxisd(k * 100.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ())
                      .toRotationMatrix();
-    t.translation() = Eigen::Vector3d(0.01, 0.02, 0.01 * k);  // x, y unreachable: ignored
+    t.translation() = Eigen::Vector3d(0.01, 0.02, 0.01 * k);  // x: the guide; y unreachable
     EXPECT_FALSE(d.command(t));
     for (int i = 0; i < 1000; ++i) d.step(kDt);
   }
   EXPECT_NEAR(d.joint_positions()[0], 0.03, 1e-6);
   EXPECT_NEAR(d.joint_positions()[1], 300.0 * std::numbers::pi / 180.0, 1e-6);
+  EXPECT_NEAR(d.joint_positions()[2], 0.01, 1e-6);
   const Pose tool = d.tool_pose();
+  EXPECT_NEAR(tool.translation().x(), 0.01, 1e-6);
+  EXPECT_NEAR(tool.translation().y(), 0.0, 1e-15);
   EXPECT_NEAR(tool.translation().z(), 0.03, 1e-6);
   EXPECT_NEAR(Eigen::AngleAxisd(tool.linear() * t.linear().transpose()).angle(), 0.0, 1e-6);
 }
@@ -149,6 +152,75 @@ TEST(NeedleDriver, EmergencyStopBrakesAtOnce) {
   for (int i = 0; i < 100; ++i) d.step(kDt);
   EXPECT_EQ(d.joint_positions(), q);
   EXPECT_TRUE(d.status().estopped);
+}
+
+TEST(NeedleDriver, ForwardKinematicsOfAKnownJointVector) {
+  // q = (insertion 30 mm, rotation 90°, guide −15 mm): by hand, the tool origin is
+  // (−15, 0, 30) mm and Rot_z(90°) maps x to y and y to −x
+  const Pose p = needle_driver_forward(Eigen::Vector3d(0.030, std::numbers::pi / 2, -0.015));
+  EXPECT_NEAR((p.translation() - Eigen::Vector3d(-0.015, 0.0, 0.030)).norm(), 0.0, 1e-15);
+  Eigen::Matrix3d r;
+  r << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  EXPECT_NEAR((p.linear() - r).norm(), 0.0, 1e-15);
+  // the driver at rest at those joints reports the same pose
+  NeedleDriver d;
+  d.place(Eigen::Vector3d(0.030, std::numbers::pi / 2, -0.015));
+  EXPECT_NEAR((d.tool_pose().matrix() - p.matrix()).norm(), 0.0, 1e-15);
+  EXPECT_EQ(d.joint_count(), 3);
+  EXPECT_EQ(d.joint_name(2), "guide");
+}
+
+TEST(NeedleDriver, GuideIsClampedToItsRangeAndSpeedLimited) {
+  const NeedleDriverParams np;
+  NeedleDriver d(np);
+  Pose t = Pose::Identity();
+  t.translation().x() = 0.060;  // beyond +40 mm
+  EXPECT_TRUE(d.command(t));
+  EXPECT_TRUE(d.status().clamped);
+  EXPECT_TRUE(d.joint(2).flags().clamped);
+  EXPECT_DOUBLE_EQ(d.joint(2).target(), np.guide.max);
+  int n = 0;
+  double max_v = 0.0;
+  while (std::abs(d.joint(2).reference() - np.guide.max) > 1e-9 && n < 10000) {
+    d.step(kDt);
+    max_v = std::max(max_v, std::abs(d.joint(2).velocity()));
+    ++n;
+    ASSERT_FALSE(d.status().faulted) << d.status().fault;
+  }
+  EXPECT_LE(max_v, np.guide.max_speed + 1e-12);
+  EXPECT_NEAR(max_v, np.guide.max_speed, 1e-12);
+  // trapezoid: D / v + v / a = 40 / 20 + 20 / 200 = 2.1 s
+  EXPECT_NEAR(n * kDt, np.guide.max / np.guide.max_speed + np.guide.max_speed / np.guide.max_acceleration,
+              0.01);
+  t.translation().x() = -0.100;
+  EXPECT_TRUE(d.command(t));
+  EXPECT_DOUBLE_EQ(d.joint(2).target(), np.guide.min);
+  t.translation().x() = 0.010;
+  EXPECT_FALSE(d.command(t));
+  EXPECT_FALSE(d.status().clamped);
+  // a placement beyond the range is clamped too
+  d.place(Eigen::Vector3d(0.2, 0.0, -0.3));
+  EXPECT_DOUBLE_EQ(d.joint_positions()[0], np.insertion.max);
+  EXPECT_DOUBLE_EQ(d.joint_positions()[2], np.guide.min);
+}
+
+TEST(NeedleDriver, FollowingErrorOnTheGuideNamesIt) {
+  NeedleDriver d;
+  Pose t = Pose::Identity();
+  t.translation() = Eigen::Vector3d(0.02, 0.0, 0.03);
+  d.command(t);
+  d.joint(2).set_stalled(true);  // the guide's motor is blocked
+  int n = 0;
+  while (!d.status().faulted && n < 3000) {
+    d.step(kDt);
+    ++n;
+  }
+  ASSERT_TRUE(d.status().faulted);
+  EXPECT_EQ(d.status().fault_joint, 2);
+  EXPECT_NE(d.status().fault.find("'guide'"), std::string::npos) << d.status().fault;
+  const Eigen::VectorXd q = d.joint_positions();
+  for (int i = 0; i < 200; ++i) d.step(kDt);
+  EXPECT_EQ(d.joint_positions(), q);  // every joint braked
 }
 
 }  // namespace
