@@ -301,5 +301,55 @@ TEST(Assistants, HeadlessRunsWaitForThePlan) {
   EXPECT_GT((session->snapshot().needle_base.translation() - b0.translation()).norm(), 1e-4);
 }
 
+// With [teleop] the needle driver carries the base in the other drive modes too: a suggested
+// lateral move along the robot base's x axis is executed by the lateral guide joint (seed 003);
+// one across it (the robot's y) is not reachable by this robot: not executed, and logged.
+TEST(Execution, TheNeedleDriversGuideExecutesLateralMoves) {
+  Scenario sc = small(R"([devices.em_tracker]
+position_noise_mm = 0
+direction_noise_deg = 0
+[assistant]
+max_lateral_speed_mm_s = 2
+[teleop]
+)");
+  sc.model.interaction.enabled = false;  // a kinematic needle: the geometry is exact
+  std::string error;
+  auto session = Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  const Pose b0 = session->snapshot().needle_base;
+  const Eigen::Vector3d x = b0.linear().col(0), y = b0.linear().col(1);
+  guidance::Suggestion s;
+  s.any = true;
+  s.base_translation = 0.002 * x;  // 2 mm along the guide at 2 mm/s
+  session->use_assistant(std::make_unique<FixedAssistant>(s), "fixed");
+  session->set_mode(DriveMode::Assisted);
+  ASSERT_EQ(session->robot_drive(), RobotDrive::Direct);
+  session->run_until(0.1);  // a tip reading first
+  ASSERT_TRUE(session->apply_suggestion());
+  session->run_until(0.1 + 1.0 + 0.3);  // 1 s of motion, then 0.3 s at rest (τ = 5 ms)
+  const TeleopView& v = session->status().teleop;
+  ASSERT_EQ(v.joints.size(), 3u);
+  EXPECT_NEAR(v.joints[2], 0.002, 1e-7);
+  EXPECT_NEAR(v.joints[0], 0.0, 1e-12);  // no insertion asked for
+  Eigen::Vector3d d = session->snapshot().needle_base.translation() - b0.translation();
+  EXPECT_NEAR(d.dot(x), v.joints[2], 1e-12);
+  EXPECT_NEAR(d.dot(y), 0.0, 1e-12);
+  EXPECT_EQ(session->status().execution.executed, 1);
+  // across the guide: the robot cannot move there
+  s.base_translation = 0.002 * y;
+  session->use_assistant(std::make_unique<FixedAssistant>(s), "fixed");
+  session->run_until(1.45);  // a step: the new suggestion is the session's
+  ASSERT_TRUE(session->apply_suggestion());
+  session->run_until(1.45 + 1.3);
+  d = session->snapshot().needle_base.translation() - b0.translation();
+  EXPECT_NEAR(d.dot(y), 0.0, 1e-12);
+  EXPECT_NEAR(d.dot(x), 0.002, 1e-7);
+  bool logged = false;
+  for (const std::string& line : session->status().log) {
+    logged = logged || line.find("not reachable") != std::string::npos;
+  }
+  EXPECT_TRUE(logged);
+}
+
 }  // namespace
 }  // namespace acus::app

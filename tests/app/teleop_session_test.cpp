@@ -7,12 +7,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 #include "app/recording.h"
 #include "app/replay_commands.h"
 #include "app/scenario.h"
 #include "app/session.h"
+#include "app/sim_runner.h"
+#include "guidance/assistant.h"
 
 namespace acus::app {
 namespace {
@@ -353,6 +357,168 @@ TEST(TeleopRig, DerivedPathClutchesWhenTheStrokeIsLongerThanTheMaster) {
   EXPECT_NEAR(engaged_travel, 0.18, 1e-12);
   EXPECT_EQ(presses, 2);
   EXPECT_FALSE(path.back().buttons.pedal);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The device thread (DeviceClock::Thread, the GUI's): no timed assertions; every wait below is
+// bounded (20 s) and checks counts, not durations.
+
+// Polls `pred` every 2 ms for at most 20 s.
+template <typename Pred>
+bool eventually(Pred pred) {
+  for (int i = 0; i < 10000; ++i) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  return pred();
+}
+
+std::unique_ptr<Session> threaded_session() {
+  SessionOptions o;
+  o.operator_kind = "virtual";
+  o.device_thread = true;
+  o.device_loop.realtime = false;  // the test does not need SCHED_FIFO
+  std::string error;
+  auto s = Session::create(scenario(), &error, o);
+  EXPECT_TRUE(s) << error;
+  return s;
+}
+
+TEST(DeviceThread, DevicesViewGetsPeriodStatisticsFromTheRunningThread) {
+  auto s = threaded_session();
+  ASSERT_TRUE(s);
+  ASSERT_TRUE(s->devices_threaded());
+  SimulationRunner runner(*s, /*running=*/true, Pacing::RealTime);
+  ASSERT_TRUE(eventually([&] {
+    runner.update();
+    const SessionStatus& st = runner.latest().status;
+    return st.step >= 3 && st.devices.loop.period.count >= 100;
+  }));
+  const SessionStatus& st = runner.latest().status;
+  const DevicesView& d = st.devices;
+  EXPECT_TRUE(d.device_thread);
+  EXPECT_GE(d.loop.ticks, 100u);
+  EXPECT_GT(d.loop.period.p50, 0.0);
+  EXPECT_LE(d.loop.period.p50, d.loop.period.p99);
+  EXPECT_LE(d.loop.period.p99, d.loop.period.p999);
+  EXPECT_LE(d.loop.period.p999, d.loop.period.max);
+  EXPECT_LE(d.loop.late, d.loop.ticks);
+  EXPECT_GT(st.teleop.ticks, 0);
+}
+
+TEST(DeviceThread, TicksWhileTheSimulationIsPaused) {
+  auto s = threaded_session();
+  ASSERT_TRUE(s);
+  SimulationRunner runner(*s, /*running=*/false);  // paused from the start
+  ASSERT_TRUE(eventually([&] {
+    runner.update();
+    return runner.latest().status.teleop.ticks >= 200;
+  }));
+  EXPECT_EQ(runner.latest().status.step, 0);  // no step was taken
+  EXPECT_GE(runner.latest().status.devices.loop.ticks, 200u);
+}
+
+// An assistant whose update (inside Session::step) blocks until the device thread has ticked
+// 50 more times: if the thread waited on the simulation, the step would never end.
+class BlockingAssistant final : public guidance::Assistant {
+ public:
+  explicit BlockingAssistant(const TeleopRig* rig) : rig_(rig) {}
+  const char* name() const override { return "blocking"; }
+  guidance::Assistance update(const guidance::Measurements&) override {
+    const uint64_t start = rig_->loop_stats().ticks;
+    ++calls;
+    ticked = ticked && eventually([&] { return rig_->loop_stats().ticks >= start + 50; });
+    return {};
+  }
+  int calls = 0;
+  bool ticked = true;
+
+ private:
+  const TeleopRig* rig_;
+};
+
+TEST(DeviceThread, ASlowSimulationStepDoesNotStopTheTicks) {
+  auto s = threaded_session();
+  ASSERT_TRUE(s);
+  auto* blocking = new BlockingAssistant(s->teleop());
+  s->use_assistant(std::unique_ptr<guidance::Assistant>(blocking), "blocking");
+  s->step();
+  s->step();
+  EXPECT_GE(blocking->calls, 2);
+  EXPECT_TRUE(blocking->ticked);
+  EXPECT_EQ(s->status().step, 2);
+}
+
+// Teleoperation through the device thread while the simulation does not step: the pedal and
+// the handle go to the virtual master from this thread; the guide joint follows on the device
+// thread, and the session sees it through sync(). Then shutdown joins the thread.
+TEST(DeviceThread, TeleoperatesTheGuideAndShutsDownCleanly) {
+  auto s = threaded_session();
+  ASSERT_TRUE(s);
+  auto state = [&] {
+    s->refresh_devices();
+    return s->status().teleop.state;
+  };
+  s->set_pedal(false);
+  ASSERT_TRUE(eventually([&] { return state() == devices::SafetyState::kPedalUp; }));
+  s->set_pedal(true);
+  ASSERT_TRUE(eventually([&] { return state() == devices::SafetyState::kEngaged; }));
+  // 4 mm at the tool along the robot's x axis (the handle moves 8 mm: scale 0.5)
+  const Eigen::Vector3d x = s->snapshot().needle_base.linear().col(0);
+  s->jog(0.004 * x, 0.0);
+  ASSERT_TRUE(eventually([&] {
+    s->refresh_devices();
+    const auto& q = s->status().teleop.joints;
+    return q.size() == 3 && std::abs(q[2] - 0.004) < 1e-5;
+  })) << s->status().teleop.joints[2];
+  EXPECT_EQ(s->status().teleop.fault, "");
+  // the session's needle base follows at its next step
+  s->step();
+  EXPECT_NEAR((s->snapshot().needle_base.translation() - s->teleop()->needle_base().translation()).norm(),
+              0.0, 1e-15);
+
+  // shutdown: stop_thread joins; nothing ticks afterwards
+  const Scenario sc = scenario();
+  std::string error;
+  auto rig = TeleopRig::create(sc, Pose::Identity(), nullptr, "virtual", &error);
+  ASSERT_TRUE(rig) << error;
+  devices::DeviceLoopParams lp;
+  lp.realtime = false;
+  rig->start_thread(0.0, lp);
+  ASSERT_TRUE(rig->threaded());
+  ASSERT_TRUE(eventually([&] { return rig->loop_stats().ticks >= 20; }));
+  rig->stop_thread();
+  EXPECT_FALSE(rig->threaded());
+  rig->stop_thread();  // a second stop is a no-op
+  sim::Snapshot world;
+  rig->sync(world);
+  const int64_t after = rig->view().ticks;
+  EXPECT_GE(after, 20);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  rig->sync(world);
+  EXPECT_EQ(rig->view().ticks, after);  // joined: no tick since
+  rig->start_thread(0.0, lp);           // and it starts again; the destructor joins it
+  ASSERT_TRUE(eventually([&] { return rig->loop_stats().ticks >= 5; }));
+  rig.reset();
+  s.reset();  // the session's rig joins its thread too
+}
+
+TEST(DeviceThread, ARecordingSwitchesBackToLockStepFromTheStart) {
+  auto s = threaded_session();
+  ASSERT_TRUE(s);
+  for (int i = 0; i < 3; ++i) s->step();
+  const std::string path =
+      (fs::temp_directory_path() / ("acus_devthread_" + std::to_string(::getpid()) + ".acrec")).string();
+  std::string error;
+  ASSERT_TRUE(s->start_recording(path, &error)) << error;
+  EXPECT_FALSE(s->devices_threaded());
+  EXPECT_EQ(s->status().step, 0);  // restarted: the recording replays from the start
+  for (int i = 0; i < 5; ++i) s->step();
+  EXPECT_EQ(s->status().teleop.ticks, 50);  // lock-step: 10 ticks per 10 ms step
+  ASSERT_TRUE(s->finish_recording(&error)) << error;
+  s->reset();
+  EXPECT_TRUE(s->devices_threaded());  // the device thread again after the recording
+  fs::remove(path);
 }
 
 }  // namespace
