@@ -163,6 +163,9 @@ reaction_delay_ms = 200
 max_speed_mm_s = 50
 tremor_amplitude_mm = 0.2
 seed = 7
+guide_range_mm = 25
+guide_speed_mm_s = 10
+guide_acceleration_mm_s2 = 50
 [[teleop.waypoints]]
 time_s = 0
 position_mm = [0, 0, -30]
@@ -200,6 +203,12 @@ seed = 3
   EXPECT_DOUBLE_EQ(t.op.max_speed, 0.05);
   EXPECT_DOUBLE_EQ(t.op.tremor_amplitude, 2e-4);
   EXPECT_EQ(t.op.seed, 7u);
+  // the needle driver's lateral guide: ±25 mm, 10 mm/s, 0.05 m/s²; the other joints untouched
+  EXPECT_DOUBLE_EQ(t.needle_driver.guide.min, -0.025);
+  EXPECT_DOUBLE_EQ(t.needle_driver.guide.max, 0.025);
+  EXPECT_DOUBLE_EQ(t.needle_driver.guide.max_speed, 0.010);
+  EXPECT_DOUBLE_EQ(t.needle_driver.guide.max_acceleration, 0.050);
+  EXPECT_DOUBLE_EQ(t.needle_driver.insertion.max, devices::NeedleDriverParams{}.insertion.max);
   EXPECT_FALSE(t.path_from_procedure);
   ASSERT_EQ(t.op.path.size(), 2u);
   EXPECT_DOUBLE_EQ(t.op.path[1].time, 2.0);
@@ -456,6 +465,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "x.toml:10: teleop.operator must be one of \"scripted\", \"virtual\", got \"robot\""},
         BadCase{"TeleopScaleZero", kBase + "[teleop]\nmotion_scale = 0\n",
                 "x.toml:10: teleop.motion_scale must be > 0 and <= 10, got 0"},
+        BadCase{"TeleopGuideRangeTooLarge", kBase + "[teleop]\nguide_range_mm = 300\n",
+                "x.toml:10: teleop.guide_range_mm must be > 0 and <= 200, got 300"},
         BadCase{"TeleopRateNotAWholeNumberOfTicksPerStep",
                 kBase + "[teleop]\ndevice_rate_hz = 1050\n",
                 "x.toml:10: teleop.device_rate_hz must give a whole number of device ticks per "
