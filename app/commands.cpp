@@ -11,12 +11,14 @@
 #include <map>
 #include <optional>
 #include <nlohmann/json.hpp>
+#include <thread>
 #include <vector>
 
 #include "app/frame.h"
 #include "app/ui.h"
 #include "app/scenario.h"
 #include "app/session.h"
+#include "app/sim_runner.h"
 #include "sim/core/units.h"
 #include "sim/mesh_io.h"
 #include "sim/probe.h"
@@ -135,11 +137,52 @@ int cmd_mesh(const MeshOptions& o) {
   return session->simulation().paused() ? kExitFailure : kExitOk;
 }
 
+// The window's way of running (SimulationRunner paced to real time, the device ticks on their
+// own 1 kHz thread) for `seconds` of simulated time; prints the device loop's statistics.
+bool run_like_the_window(Session& session, double seconds) {
+  {
+    SimulationRunner runner(session, /*running=*/true, Pacing::RealTime);
+    // bounded: a simulation that pauses on an error never gets there
+    const auto deadline = Clock::now() + std::chrono::duration<double>(4.0 * seconds + 10.0);
+    while (Clock::now() < deadline) {
+      runner.update();
+      if (runner.latest().status.time + 1e-9 >= seconds) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }  // the simulation thread joined; the device thread keeps running with the session
+  const SessionStatus& st = session.status();
+  const devices::DeviceLoopStats& l = st.devices.loop;
+  std::printf("device thread   %llu ticks (%s), %.2f s simulated in %lld steps\n",
+              static_cast<unsigned long long>(l.ticks), l.realtime ? "SCHED_FIFO" : "normal scheduling",
+              st.time, static_cast<long long>(st.step));
+  std::printf("period          p50 %.3f ms, p99 %.3f ms, p99.9 %.3f ms, max %.3f ms\n",
+              1e3 * l.period.p50, 1e3 * l.period.p99, 1e3 * l.period.p999, 1e3 * l.period.max);
+  std::printf("late > 1 ms     %llu ticks, %llu instants skipped\n",
+              static_cast<unsigned long long>(l.late), static_cast<unsigned long long>(l.skipped));
+  return st.time + 1e-9 >= seconds;
+}
+
 int cmd_screenshot(const ScreenshotOptions& o) {
   int code = 0;
-  auto session = open_session(o.scenario, &code);
+  SessionOptions so;
+  if (o.device_thread) {
+    so.operator_kind = "virtual";  // the window's master
+    so.device_thread = true;
+  }
+  auto session = open_session(o.scenario, &code, so);
   if (!session) return code;
-  session->run_until(o.seconds);
+  if (o.device_thread) {
+    if (!session->devices_threaded()) {
+      std::cerr << "acus: screenshot: --device-thread needs a scenario with [teleop]: "
+                << o.scenario << " has none\n";
+      return kExitBadInput;
+    }
+    if (!run_like_the_window(*session, o.seconds)) {
+      std::cerr << "acus: screenshot: the simulation did not reach " << o.seconds << " s\n";
+    }
+  } else {
+    session->run_until(o.seconds);
+  }
   std::string error;
   render::DrawOptions options;
   if (o.cut == "off") options.cut = render::CutPlane::Off;
@@ -159,8 +202,12 @@ int cmd_screenshot(const ScreenshotOptions& o) {
                  *camera);
     render::apply_preset(*camera, preset, snap.needle_base.linear().col(2).cast<float>());
   }
-  if (write_screenshot(*session, o.width, o.height, o.out, &error, &options,
-                       camera ? &*camera : nullptr) != 0) {
+  UiFrame f;
+  f.status = &session->status();
+  f.snapshot = &session->snapshot();
+  f.scenario = &session->scenario();
+  f.devices_tab = o.device_thread;
+  if (write_ui_png(f, o.width, o.height, o.out, &error, &options, camera ? &*camera : nullptr) != 0) {
     std::cerr << "acus: screenshot: " << error << "\n";
     return kExitFailure;
   }

@@ -30,6 +30,9 @@ struct ScreenshotOptions {
   std::string view;                 // camera preset (front, side, top, needle, oblique);
                                     // empty: the standard framing
   std::string cut;                  // cut plane (off, auto, sagittal, axial, facing); empty: auto
+  bool device_thread = false;       // [teleop]: run as the window does (simulation thread paced
+                                    // to real time, 1 kHz device thread), print the loop's
+                                    // period statistics, show the Devices tab
 };
 
 /// Options of `acus bench`.

@@ -72,6 +72,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"off", "auto", "sagittal", "axial", "facing"}));
   shot_cmd->add_option("--seconds", shot.seconds, "Simulated time before the picture [s]")
       ->check(CLI::Range(0.0, 3600.0));
+  shot_cmd->add_flag("--device-thread", shot.device_thread,
+                     "[teleop]: run as the window does (real-time pacing, the 1 kHz device "
+                     "thread), print its period statistics, show the Devices tab");
 
   MeshOptions mesh;
   auto* mesh_cmd = cli.add_subcommand(

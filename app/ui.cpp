@@ -540,7 +540,8 @@ void forces_panel(const UiFrame& f) {
       forces_contents(f);
       ImGui::EndTabItem();
     }
-    if (ImGui::BeginTabItem("Devices")) {
+    if (ImGui::BeginTabItem("Devices", nullptr,
+                            f.devices_tab ? ImGuiTabItemFlags_SetSelected : ImGuiTabItemFlags_None)) {
       devices_contents(f);
       ImGui::EndTabItem();
     }

@@ -51,6 +51,7 @@ struct UiFrame {
   const Scenario* scenario = nullptr;
   bool running = false;             // the simulation is stepping
   double real_time_factor = 0.0;    // simulated seconds per wall second (0: unknown)
+  bool devices_tab = false;         // open the Forces panel on its Devices tab (screenshots)
 };
 
 /// What the column was last laid out for; panels are placed again (overriding where the user
