@@ -513,7 +513,7 @@ void devices_contents(const UiFrame& f) {
         if (l.period.count > 0) {
           row("  period p50/p99", "%.3f / %.3f ms", 1e3 * l.period.p50, 1e3 * l.period.p99);
           row("  p99.9 / max", "%.3f / %.3f ms", 1e3 * l.period.p999, 1e3 * l.period.max);
-          row("  late > 1 ms", "%llu of %llu ticks (%llu skipped)",
+          row("  late > 1 ms", "%llu / %llu (%llu skipped)",
               static_cast<unsigned long long>(l.late), static_cast<unsigned long long>(l.ticks),
               static_cast<unsigned long long>(l.skipped));
         } else {
