@@ -1,7 +1,9 @@
 #pragma once
 // app::Session: one loaded scenario wired through every layer: the simulation (truth world),
 // the simulated EM tracker, the assistant, and the scripted procedure that drives the needle
-// base. Single-threaded here; the GUI runs it on its simulation thread (issue 5).
+// base. Single-threaded here; the GUI runs it on its simulation thread (issue 5), and with
+// SessionOptions::device_thread its teleoperation rig ticks on a 1 kHz thread of its own
+// (app/teleop_rig.h, DeviceClock::Thread).
 
 #include <memory>
 #include <string>

@@ -225,6 +225,7 @@ void TeleopRig::start_thread(double sim_time, devices::DeviceLoopParams params) 
   synced_base_ = world_from_robot_ * robot_->tool_pose();
   thread_view_ = view_;
   thread_world_.time = sim_time;
+  thread_world_.needle_base = synced_base_;  // until the first sync()
   thread_tick_ = next_tick_ - 1;
   // the device clock continues the simulated time from here
   clock_offset_ = devices::monotonic_now() - sim_time;

@@ -47,8 +47,8 @@ class NeedleDriver : public SlaveRobot {
   /// Direct joint access (tests, fault injection).
   JointServo& joint(int i) { return joints_[static_cast<size_t>(i)]; }
   const JointServo& joint(int i) const { return joints_[static_cast<size_t>(i)]; }
-  /// Re-mounts the simulated driver at joint positions `q` (clamped to the ranges), at rest:
-  /// the session picks up a needle the robot did not carry so far (app/teleop_rig.h).
+  /// Puts the simulated driver at rest at joint positions `q` (clamped to the ranges), faults
+  /// and E-stop cleared: the simulated counterpart of homing (tests).
   void place(const Eigen::Vector3d& q);
 
  private:

@@ -94,6 +94,21 @@ TEST_F(Cli, BadArgumentsExitWithTwo) {
   EXPECT_NE(r.err.find("--view"), std::string::npos) << r.err;
   r = run("screenshot assets/scenarios/default.toml --out x.png --cut diagonal");
   EXPECT_EQ(r.code, 2);
+  r = run("screenshot assets/scenarios/default.toml --out x.png --device-thread");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("--device-thread needs a scenario with [teleop]"), std::string::npos) << r.err;
+}
+
+// the window's way offscreen: the device thread's statistics are printed (counts exist; no
+// timing is checked)
+TEST_F(Cli, ScreenshotWithTheDeviceThreadPrintsItsPeriod) {
+  const fs::path a = dir_ / "d.png";
+  const Result r = run("screenshot assets/scenarios/teleop-training.toml --device-thread --seconds 0.2 "
+                       "--width 320 --height 200 --out '" + a.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("device thread"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("p99.9"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(a));
 }
 
 // a preset view and a cut plane chosen on the command line give another picture
