@@ -61,6 +61,7 @@ struct UiFrame {
   bool running = false;             // the simulation is stepping
   double real_time_factor = 0.0;    // simulated seconds per wall second (0: unknown)
   const IgtlView* igtl = nullptr;   // the OpenIGTLink row of Controls (absent: not shown)
+  bool devices_tab = false;         // open the Forces panel on its Devices tab (screenshots)
 };
 
 /// What the column was last laid out for; panels are placed again (overriding where the user
