@@ -611,7 +611,9 @@ void MoreiraAssistant::decide(const Measurements& m) {
   rec.depth = depth;
   rec.r_offline = offline_radius_at(depth);
   rec.r_online = std::numeric_limits<double>::quiet_NaN();
-  if (p_.fit_blocks > 1) {
+  const bool across_blocks = p_.fit_blocks > 1;
+  double fit_curvature = 0.0;  // across_blocks: the signed curvature of the fit [1/m]
+  if (across_blocks) {
     // online estimate from the poses of the last fit_blocks blocks within the method's current
     // layer (its curvature differs from the last one's), rotations between them from the robot
     double layer_top = 0.0;
@@ -623,19 +625,10 @@ void MoreiraAssistant::decide(const Measurements& m) {
                 }));
     const SpanFit fit = fit_span(span_);
     if (fit.ok) {
+      fit_curvature = fit.curvature;
       rec.r_online = fit.curvature > 0.0 ? 1.0 / fit.curvature : kInf;
       rec.online_used = p_.use_online && std::isfinite(rec.r_offline) &&
                         fit.curvature_std < p_.fit_gate / rec.r_offline;
-      // fused as curvatures: a fit's curvature error is symmetric and unbiased, while its
-      // radius's is not. A near-straight fit would be a radius of metres and drag the filter
-      // there; as a curvature it is just a small number with its error.
-      if (rec.online_used) filter_.update(fit.curvature - 1.0 / rec.r_offline);
-    }
-    if (std::isfinite(rec.r_offline)) {
-      const double k_off = 1.0 / rec.r_offline;
-      rec.r_fused = 1.0 / std::clamp(k_off + filter_.error(), 0.1 * k_off, 1.0 / units::mm(10.0));
-    } else {
-      rec.r_fused = rec.r_offline;
     }
   } else if (static_cast<int>(samples_.size()) >= std::max(4, p_.window / 2)) {
     // the paper's: the last `window` poses of the block (no rotation inside it)
@@ -653,11 +646,19 @@ void MoreiraAssistant::decide(const Measurements& m) {
                         fit.circle.curvature_std < p_.fit_gate / rec.r_offline;
     }
   }
-  if (p_.fit_blocks <= 1) {
+  if (!std::isfinite(rec.r_offline)) {
+    rec.r_fused = rec.r_offline;
+  } else if (across_blocks) {
+    // fused as curvatures: a fit's curvature error is symmetric and unbiased, while its
+    // radius's is not. A near-straight fit would be a radius of metres and drag the filter
+    // there; as a curvature it is just a small number with its error.
+    const double k_off = 1.0 / rec.r_offline;
+    if (rec.online_used) filter_.update(fit_curvature - k_off);
+    rec.r_fused = 1.0 / std::clamp(k_off + filter_.error(), 0.1 * k_off, 1.0 / units::mm(10.0));
+  } else {
     // the paper's fusion of radii (Fig. 5, seed 004)
     if (rec.online_used) filter_.update(rec.r_online - rec.r_offline);
-    rec.r_fused = std::isfinite(rec.r_offline) ? std::max(filter_.fused(rec.r_offline), units::mm(10.0))
-                                               : rec.r_offline;
+    rec.r_fused = std::max(filter_.fused(rec.r_offline), units::mm(10.0));
   }
   history_.push_back(rec);
   last_radius_ = rec.r_fused;
@@ -724,9 +725,9 @@ Assistance MoreiraAssistant::update(const Measurements& m) {
   if (!rotating && m.tip->time > last_em_time_ &&
       m.time - last_sample_time_ >= 1.0 / p_.tracking_rate - 1e-9) {
     samples_.push_back({m.tip->time, m.tip->position, m.tip->direction});
-    if ((m.tip->position - entry_).dot(axis_) > 0.0) {
+    if (p_.fit_blocks > 1 && (m.tip->position - entry_).dot(axis_) > 0.0) {
       span_.push_back({m.tip->position, tip_pose(samples_.back(), m.base_pose).r, m.insertion, m.rotation});
-      const size_t keep = static_cast<size_t>(std::max(1, p_.window * p_.fit_blocks));
+      const size_t keep = static_cast<size_t>(p_.window * p_.fit_blocks);
       if (span_.size() > keep) span_.erase(span_.begin(), span_.end() - static_cast<std::ptrdiff_t>(keep));
     }
     last_sample_time_ = m.time;

@@ -331,7 +331,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
     std::vector<double> model_rms, param_err;
     std::vector<std::vector<double>> model_force;
     std::vector<int> accepted;
-    std::vector<double> best_force;
+    size_t kept = 0;  // the trial whose model the method keeps
     double best_rms = std::numeric_limits<double>::infinity(), step = 1.0;
     for (int it = 0; it <= p.corrections; ++it) {
       Scenario ms = *s;
@@ -351,7 +351,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
         best_rms = rms;
         best = layers;
         best_estimates = mr.assistant->estimates();
-        best_force = mr.force;
+        kept = model_rms.size() - 1;
         accepted.push_back(1);
         step = 1.0;
       } else {
@@ -363,7 +363,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       guidance::correct_materials(first->assistant->estimates(), best_estimates, full);
       layers = blend_materials(best, full, step);
     }
-    model_force.back() = best_force;  // the plots show the model the method keeps
+    model_force.back() = model_force[kept];  // the plots show the model the method keeps
     {
       // what run 0 estimated against the truth's layers (the corrected model's inputs)
       std::string line = cs.label + ": run 0 estimates (truth) per layer:";
