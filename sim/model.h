@@ -111,7 +111,7 @@ struct TissueSolverSettings {
   RefactorPolicy refactor = RefactorPolicy::Async;
   int refactor_interval = 10;          // steps between factorisations for EveryN
   int cg_max_iterations = 50;          // PCG iteration cap (EveryN, Async)
-  double cg_tolerance = 1e-8;          // PCG relative residual |r|/|b|
+  double cg_tolerance = 1e-4;          // PCG relative residual |r|/|b| (README: Performance)
   int newton_max_iterations = 40;      // static solve iteration cap
   double newton_tolerance = 1e-9;      // static: |residual| / |loads| to stop
 };

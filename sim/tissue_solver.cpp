@@ -424,7 +424,8 @@ class Factor : public Eigen::CholmodSupernodalLLT<SpMat, Eigen::Lower> {
   }
 };
 
-// relative residual above which a stale-factor PCG answer is rejected and A refactorised
+// relative residual above which a stale-factor PCG answer that missed its tolerance (the
+// iteration cap) is rejected and A refactorised; an answer within a looser tolerance is kept
 constexpr double kCgFallbackResidual = 1e-5;
 
 // an extrapolated initial guess worse than this relative residual is replaced by the stale
@@ -1700,7 +1701,7 @@ struct TissueSolver::Impl {
     const int it = pcg(b, x, key, &rep.residual, &first, &from_guess, &reduction);
     rep.cg_iterations += it;
     // the stale factor was not good enough: refactorise now rather than return a poor answer
-    if (rep.residual > kCgFallbackResidual) {
+    if (rep.residual > std::max(kCgFallbackResidual, settings.cg_tolerance)) {
       rep.solve_seconds += since(t1);
       if (!factorise_now(rep, key)) return false;
       const auto t2 = Clock::now();

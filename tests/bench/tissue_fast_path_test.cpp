@@ -247,8 +247,9 @@ TEST(TissueSolverFastPath, AsyncPolicyAtRestNeitherIteratesNorFactorisesOnTheSte
 // single-precision stale factor, matrix-free products) follow the direct solves of every step
 // while an indenter moves the tissue
 TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
-  auto run = [](RefactorPolicy pol, int* cg) {
+  auto run = [](RefactorPolicy pol, double tolerance, int* cg) {
     ModelParams p;
+    p.solver.tissue.cg_tolerance = tolerance;
     p.phantom.size = {0.032, 0.032, 0.024};
     p.phantom.layer_thickness = {0.024};
     p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
@@ -278,14 +279,20 @@ TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
     }
     return Eigen::Matrix3Xd(sim.state().x - sim.model().mesh.nodes);
   };
-  int cg_direct = 0, cg_async = 0;
-  const Eigen::Matrix3Xd direct = run(RefactorPolicy::EveryStep, &cg_direct);
-  const Eigen::Matrix3Xd async = run(RefactorPolicy::Async, &cg_async);
+  // at a tight tolerance the fast path is the direct solve to rounding; at the default (1e-4,
+  // the real-time setting) it stays within a few 1e-6 of the displacement after 60 steps
+  int cg_direct = 0, cg_async = 0, cg_default = 0;
+  const Eigen::Matrix3Xd direct = run(RefactorPolicy::EveryStep, 1e-8, &cg_direct);
+  const Eigen::Matrix3Xd async = run(RefactorPolicy::Async, 1e-8, &cg_async);
+  const Eigen::Matrix3Xd loose =
+      run(RefactorPolicy::Async, TissueSolverSettings{}.cg_tolerance, &cg_default);
   const double scale = direct.cwiseAbs().maxCoeff();
   ASSERT_GT(scale, 1e-4);
   EXPECT_LT((async - direct).cwiseAbs().maxCoeff(), 1e-6 * scale);
+  EXPECT_LT((loose - direct).cwiseAbs().maxCoeff(), 2e-5 * scale);
   EXPECT_EQ(cg_direct, 0);
   EXPECT_GT(cg_async, 0);  // it did iterate: the factor was stale
+  EXPECT_LT(cg_default, cg_async);
 }
 
 // Constraint compliance columns (issue 4, CC stage): factor_solve_columns solves A_F X = B for
