@@ -21,6 +21,8 @@ add_library(acus_app_core
   teleop_commands.cpp
   experiment.cpp
   plot.cpp
+  csv.cpp
+  run_export.cpp
   experiments/registry.cpp
   experiments/truth_world.cpp
   experiments/inverse_fe_tracking.cpp
@@ -42,7 +44,7 @@ target_include_directories(acus_app_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_app_core
   PUBLIC acus_render acus_guidance acus_devices acus_sim
   PRIVATE acus::openigtlink tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
-          acus::opencv nlohmann_json::nlohmann_json)
+          acus::opencv acus::plplot nlohmann_json::nlohmann_json)
 
 # shipped assets (scenarios, meshes) are found in the source tree when not in the working dir
 target_compile_definitions(acus_app_core PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -19,7 +19,9 @@
 #include "app/frame.h"
 #include "app/igtl_server.h"
 #include "app/igtl_session.h"
+#include "app/run_export.h"
 #include "devices/ct_scanner.h"
+#include "guidance/moreira_curvature.h"
 #include "app/ui.h"
 #include "app/scenario.h"
 #include "app/session.h"
@@ -225,6 +227,15 @@ int cmd_screenshot(const ScreenshotOptions& o) {
 
 int cmd_run(const RunOptions& o) {
   int code = 0;
+  {
+    // output directories first: a bad one fails before the run, not after it
+    std::string error;
+    if ((o.plots && !prepare_output_dir(*o.plots, "--plots", &error)) ||
+        (o.csv && !prepare_output_dir(*o.csv, "--csv", &error))) {
+      std::cerr << "acus: run: " << error << "\n";
+      return kExitBadInput;
+    }
+  }
   auto session = open_session(o.scenario, &code);
   if (!session) return code;
   const double seconds = o.seconds > 0.0 ? o.seconds : duration_of(session->scenario());
@@ -271,6 +282,13 @@ int cmd_run(const RunOptions& o) {
   // every step's tip and base force (issue 4 item 4)
   nlohmann::json tip_trajectory = nlohmann::json::array();
   nlohmann::json base_force = nlohmann::json::array();
+  // the same series (and more) for --csv and --plots (app/run_export.h)
+  RunSeries series;
+  series.name = session->status().scenario_name;
+  series.entry = session->scenario().procedure.entry_point;
+  series.axis = session->scenario().procedure.direction.normalized();
+  series.assistant = session->status().assistant_method;
+  const bool keep_series = o.plots || o.csv;
   int constraint_not_converged = 0;
   while (session->snapshot().time + 0.5 * h < seconds && !session->simulation().paused()) {
     session->wait_for_assistant();  // a planning assistant first (headless)
@@ -296,6 +314,19 @@ int cmd_run(const RunOptions& o) {
           {{"t_s", snap.time}, {"tip_m", {snap.needle_tip.x(), snap.needle_tip.y(), snap.needle_tip.z()}}});
       base_force.push_back(
           {{"t_s", snap.time}, {"force_n", {snap.base_force.x(), snap.base_force.y(), snap.base_force.z()}}});
+    }
+    if (keep_series) {
+      const SessionStatus& now = session->status();
+      RunSample rs;
+      rs.time = snap.time;
+      rs.tip = snap.needle_tip;
+      rs.force = snap.base_force;
+      rs.needle_axis = snap.needle_base.linear().col(2);
+      rs.depth = now.insertion_depth;
+      rs.target = now.target;
+      rs.tracked = now.assistance.valid;
+      rs.tracked_distance = now.assistance.tip_target_distance;
+      series.samples.push_back(rs);
     }
     constraint_not_converged += !snap.constraint_converged;
   }
@@ -419,6 +450,21 @@ int cmd_run(const RunOptions& o) {
       return kExitBadInput;
     }
     f << j.dump(2) << "\n";
+  }
+  if (keep_series) {
+    series.events = session->snapshot().events;
+    // seed 004's radius estimates: only its assistant keeps them
+    if (const auto* m = dynamic_cast<const guidance::moreira::MoreiraAssistant*>(session->assistant())) {
+      series.curvature = m->curvature_history();
+    }
+    std::string error;
+    std::vector<std::string> written;
+    if ((o.csv && !write_run_csv(series, *o.csv, &written, &error)) ||
+        (o.plots && !write_run_plots(series, *o.plots, &written, &error))) {
+      std::cerr << "acus: run: " << error << "\n";
+      return kExitBadInput;
+    }
+    for (const std::string& w : written) std::printf("wrote           %s\n", w.c_str());
   }
   if (o.screenshot) {
     std::string error;

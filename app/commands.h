@@ -18,6 +18,8 @@ struct RunOptions {
   std::optional<std::string> report;      // JSON report path
   std::optional<std::string> screenshot;  // PNG written at the end
   std::optional<std::string> record;      // session recording (app/recording.h)
+  std::optional<std::string> plots;       // directory for PNG plots (app/run_export.h)
+  std::optional<std::string> csv;         // directory for CSV files of the report's series
   int width = 1280, height = 800;   // screenshot size [px]
   std::optional<int> igtl_port;     // serve OpenIGTLink on this port (app/igtl_server.h); the
                                     // run is then paced to real time

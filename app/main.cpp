@@ -63,6 +63,12 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--screenshot", run.screenshot, "Write a PNG of the final state");
   run_cmd->add_option("--record", run.record,
                       "Record the session (master, slave, forces, steps) to this file for acus replay");
+  run_cmd->add_option("--plots", run.plots,
+                      "Write PNG plots of the run into this directory (force against depth and "
+                      "time, tip-target distance, tip path, curvature estimates)");
+  run_cmd->add_option("--csv", run.csv,
+                      "Write the report's series as CSV into this directory (tip_trajectory, "
+                      "base_force, events, curvature)");
   run_cmd->add_option("--igtl", run.igtl_port,
                       "Serve OpenIGTLink on this port (3D Slicer: OpenIGTLinkIF, client, "
                       "localhost:PORT): needle tip, base, target and EM references as TRANSFORM "
@@ -167,6 +173,9 @@ int main(int argc, char** argv) {
                          "Replay into this scenario file instead of the recorded one")
       ->check(CLI::Validator(existing_file, "FILE"));
   replay_cmd->add_option("--report", replay.report, "Write a JSON report to this file");
+  replay_cmd->add_option("--csv", replay.csv,
+                         "Write the recording's records as CSV into this directory (recording, "
+                         "steps, ticks, events), then replay");
 
   CtOptions ct;  // issue 8: simulated CT (app/ct_command.h)
   auto* ct_cmd = cli.add_subcommand("ct", "Scan the scenario with the simulated CT: NRRD or DICOM series");

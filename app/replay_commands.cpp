@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "app/commands.h"
+#include "app/run_export.h"
 #include "app/scenario.h"
 #include "app/session.h"
 #include "sim/core/units.h"
@@ -91,13 +92,26 @@ std::optional<ReplayResult> replay_recording(const Recording& rec, const std::st
 }
 
 int cmd_replay(const ReplayOptions& o) {
+  std::string error;
+  if (o.csv && !prepare_output_dir(*o.csv, "--csv", &error)) {
+    std::cerr << "acus: replay: " << error << "\n";
+    return kExitBadInput;
+  }
   const RecordingLoad load = read_recording(o.file);
   if (!load.ok()) {
     std::cerr << "acus: " << load.error << "\n";
     return kExitBadInput;
   }
   const Recording& rec = *load.recording;
-  std::string error;
+  if (o.csv) {
+    // the recording as it was recorded, before (and whatever) the replay does
+    std::vector<std::string> written;
+    if (!write_recording_csv(rec, *o.csv, &written, &error)) {
+      std::cerr << "acus: replay: " << error << "\n";
+      return kExitBadInput;
+    }
+    std::printf("csv             %zu files in %s\n", written.size(), o.csv->c_str());
+  }
   int code = kExitFailure;
   const auto r = replay_recording(rec, o.file, o.scenario, &error, &code);
   if (!r) {

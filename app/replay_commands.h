@@ -22,6 +22,7 @@ struct ReplayOptions {
   std::string file;                       // the recording
   std::optional<std::string> scenario;    // replay into this scenario file instead
   std::optional<std::string> report;      // JSON report path
+  std::optional<std::string> csv;         // directory for the recording as CSV (run_export.h)
 };
 
 /// What a replay found.

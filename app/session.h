@@ -166,6 +166,8 @@ class Session {
   /// What the device ticks drive in the current mode (app/teleop_rig.h).
   RobotDrive robot_drive() const;
 
+  /// The running assistant (e.g. for its own records, such as seed 004's curvature history).
+  const guidance::Assistant* assistant() const { return assistant_.get(); }
   const sim::Snapshot& snapshot() const { return snapshot_; }
   const SessionStatus& status() const { return status_; }
   const Scenario& scenario() const { return scenario_; }

@@ -83,3 +83,10 @@ foreach(_g gdcmMSFF gdcmDSED gdcmIOD gdcmDICT gdcmCommon)
   find_library(ACUS_GDCM_${_g} ${_g} REQUIRED)
   target_link_libraries(acus::gdcm INTERFACE ${ACUS_GDCM_${_g}})
 endforeach()
+
+# PLplot (libplplot-dev) draws the PNG plots (app/plot.cpp) through its Cairo driver
+# (plplot-driver-cairo, device pngcairo), which is loaded at run time: pkg-config cannot see it,
+# so app/plot.cpp checks for the device before plotting.
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+add_library(acus::plplot INTERFACE IMPORTED)
+target_link_libraries(acus::plplot INTERFACE PkgConfig::PLPLOT)

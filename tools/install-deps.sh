@@ -12,6 +12,7 @@ libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
 libimgui-dev libglfw3-dev libosmesa6-dev
 libopenigtlink-dev
 libgdcm-dev
+libplplot-dev plplot-driver-cairo
 libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
 libgtest-dev libgmock-dev libbenchmark-dev zlib1g-dev
 clang libclang-rt-14-dev

@@ -1,5 +1,5 @@
 // The experiment framework (issue 7): statistics, the verdict, the markdown and JSON reports,
-// the PNG plots, and the truth world an assistant acts on.
+// and the truth world an assistant acts on.
 
 #include "app/experiment.h"
 
@@ -9,11 +9,9 @@
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "app/commands.h"
 #include "app/experiments/truth_world.h"
-#include "app/plot.h"
 #include "sim/core/units.h"
 
 namespace acus::app {
@@ -114,38 +112,7 @@ TEST(Experiment, RegistryHasEachMethodOnceWithItsSeed) {
   EXPECT_NE(std::find(names.begin(), names.end(), "inverse-fe-tracking"), names.end());
 }
 
-TEST(Plot, DrawsTheSeriesWhereTheAxesSay) {
-  const std::string path =
-      (std::filesystem::temp_directory_path() / "acus_plot_test.png").string();
-  PlotSpec spec;
-  spec.title = "test";
-  spec.width = 400;
-  spec.height = 300;
-  PlotSeries diag;
-  diag.x = {0.0, 1.0};
-  diag.y = {0.0, 1.0};
-  diag.rgb = {255, 0, 0};
-  spec.series = {diag};
-  std::string error;
-  ASSERT_TRUE(write_plot_png(spec, path, &error)) << error;
-  const cv::Mat img = cv::imread(path);
-  ASSERT_EQ(img.cols, 400);
-  ASSERT_EQ(img.rows, 300);
-  // the plot rectangle is [80, 380] × [40, 240]; the data range [0, 1] is padded by 5%, so the
-  // diagonal's middle (0.5, 0.5) is at the rectangle's centre (230, 140): red there
-  const cv::Vec3b mid = img.at<cv::Vec3b>(140, 230);
-  EXPECT_GT(mid[2], 200);
-  EXPECT_LT(mid[1], 80);
-  // and not in the upper-left quarter of the plot, far from the line
-  const cv::Vec3b off = img.at<cv::Vec3b>(70, 120);
-  EXPECT_GT(off[1], 200);
-  std::filesystem::remove(path);
-
-  PlotSpec empty;
-  empty.series = {PlotSeries{}};
-  EXPECT_FALSE(write_plot_png(empty, path, &error));
-  EXPECT_NE(error.find("no finite point"), std::string::npos);
-}
+// The plots (app/plot.h, PLplot) are tested in run_export_test.cpp.
 
 TEST(TruthWorld, MeasuresThroughTheDevicesOnly) {
   std::string error;
