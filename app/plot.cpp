@@ -114,6 +114,7 @@ struct Pass {
   std::vector<PLFLT> legend_box_scale, legend_box_width;
   PLINT legend_position = PL_POSITION_INSIDE | PL_POSITION_TOP | PL_POSITION_RIGHT;
   PLFLT legend_x = 0.02, legend_y = 0.02;
+  PLINT legend_columns = 1;  // > 1: one row of that many entries per line (below the plot)
   // the viewport (normalised device coordinates; < 0: PLplot's standard one) and the window
   PLFLT vx0 = -1, vx1 = -1, vy0 = -1, vy1 = -1;
   PLFLT x0 = 0, x1 = 1, y0 = 0, y1 = 1;
@@ -122,6 +123,9 @@ struct Pass {
   PLFLT page_w_mm = 0, page_h_mm = 0;                          // the page
   PLFLT char_mm = 0;                                           // character height
   PLFLT legend_w = 0, legend_h = 0;  // the legend's size, in viewport fractions
+  // pass 1 also measures the legend laid out in 1..kMaxColumns columns
+  static constexpr int kMaxColumns = 6;
+  PLFLT column_w[kMaxColumns + 1] = {}, column_h[kMaxColumns + 1] = {};
 };
 
 constexpr PLFLT kSeriesWidth = 2.0, kAxisWidth = 1.0;
@@ -134,9 +138,14 @@ void draw_legend(Pass& p) {
   plcol0(kInk);
   pllsty(1);
   plwidth(kAxisWidth);
-  pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX, p.legend_position,
-           p.legend_x, p.legend_y, 0.07, kBackground, kGrid, 1, 0, 0,
-           static_cast<PLINT>(p.legend_text.size()), p.legend_opt.data(), 0.8, 0.9, 2.0, 0.0,
+  const PLINT n = static_cast<PLINT>(p.legend_text.size());
+  const PLINT columns = std::min(p.legend_columns, n);
+  const PLINT rows = columns > 1 ? (n + columns - 1) / columns : 0;
+  pllegend(&w, &h,
+           PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | (columns > 1 ? PL_LEGEND_ROW_MAJOR : 0),
+           p.legend_position, p.legend_x, p.legend_y, 0.07, kBackground, kGrid, 1, rows,
+           columns > 1 ? columns : 0,
+           n, p.legend_opt.data(), 0.8, 0.9, 2.0, 0.0,
            p.legend_text_colour.data(), p.legend_text_ptr.data(), p.legend_box_colour.data(),
            p.legend_box_pattern.data(), p.legend_box_scale.data(), p.legend_box_width.data(),
            p.legend_colour.data(), p.legend_style.data(), p.legend_width.data(),
@@ -177,7 +186,12 @@ void draw_pass(Pass& p) {
   p.char_mm = ht;
   plwind(p.x0, p.x1, p.y0, p.y1);
   if (p.measure) {
-    draw_legend(p);
+    for (int c = Pass::kMaxColumns; c >= 1; --c) {
+      p.legend_columns = c;
+      draw_legend(p);
+      p.column_w[c] = p.legend_w;
+      p.column_h[c] = p.legend_h;
+    }
     plend1();
     return;
   }
@@ -475,9 +489,12 @@ bool write_plot_png(const PlotSpec& spec, const std::string& path, std::string* 
           }
         }
       }
+      // a marker's label is at the top, left of its line; the line itself may pass behind a
+      // legend in a bottom corner
       for (const DrawMarker& mk : pass.markers) {
         const double mx = fx(mk.x);
-        hit = hit || (mx >= bx0 - 0.03 && mx <= bx1 + 0.01);  // its label is left of it
+        const bool top = (corners[c].position & PL_POSITION_TOP) != 0;
+        hit = hit || (top && !mk.label.empty() && mx >= bx0 - 0.03 && mx <= bx1 + 0.01);
       }
       if (!hit) chosen = c;
     }
@@ -486,16 +503,26 @@ bool write_plot_png(const PlotSpec& spec, const std::string& path, std::string* 
       pass.legend_x = off;
       pass.legend_y = off;
     } else {
+      // below the plot, at the bottom of the page, in as many columns as fit its width; the
+      // plot area moves up by the legend's height
       inside = false;
-      const double legend_frac = lw * (vx1 - vx0);  // of the page width
-      vx1 = std::max(vx0 + 0.3, vx1 - legend_frac - 0.015);
-      // right of the plot area, its top level with the area's (PLplot centres it vertically;
-      // a positive y moves it up)
-      pass.legend_position = PL_POSITION_OUTSIDE | PL_POSITION_VIEWPORT | PL_POSITION_RIGHT;
-      pass.legend_x = 0.02;
-      pass.legend_y = std::max(0.0, 0.5 - 0.5 * lh);
+      int columns = 1;
+      for (int c = std::min<int>(Pass::kMaxColumns, static_cast<int>(pass.legend_text.size()));
+           c >= 1; --c) {
+        if (pass.column_w[c] * (vx1 - vx0) <= 0.96) {
+          columns = c;
+          break;
+        }
+      }
+      const double legend_page_h = pass.column_h[columns] * (vy1 - vy0);  // of the page height
+      pass.legend_columns = columns;
+      pass.legend_position = PL_POSITION_SUBPAGE | PL_POSITION_INSIDE | PL_POSITION_BOTTOM;
+      pass.legend_x = 0.0;
+      pass.legend_y = 0.015;
+      const double lift = legend_page_h + 0.015;
+      vy0 = std::min(vy0 + lift, vy1 - 0.3);
       if (spec.equal_axes) {
-        // the narrower plot area: recompute from the padded data range
+        // the lower plot area: recompute from the padded data range
         double ex0 = std::numeric_limits<double>::infinity(), ex1 = -ex0, ey0 = ex0, ey1 = -ex0;
         for (const DrawSeries& s : pass.series) {
           for (const Run& r : s.runs) {

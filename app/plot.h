@@ -41,7 +41,7 @@ struct PlotFrame {
   double left = 0, right = 0, top = 0, bottom = 0;  // plot area in image pixels (y down)
   double x0 = 0, x1 = 0, y0 = 0, y1 = 0;            // the data range it spans
   bool legend_inside = true;            // the legend sits in a corner of the plot area (no
-                                        // data there), else to the right of it
+                                        // data there), else below it
 };
 
 /// A qualitative colour of index i (a colour-blind-safe cycle of 8).

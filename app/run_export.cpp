@@ -84,15 +84,24 @@ bool plot(const PlotSpec& spec, const std::string& path, std::vector<std::string
 
 // Unit vectors across the insertion axis: `u` in the insertion plane (towards the target, or
 // where the tip went when the target is on the axis), `w` out of it.
-void plane_axes(const RunSeries& run, Eigen::Vector3d* u, Eigen::Vector3d* w) {
+// Returns what the plane holds besides the axis.
+std::string plane_axes(const RunSeries& run, Eigen::Vector3d* u, Eigen::Vector3d* w) {
   const Eigen::Vector3d a = run.axis.normalized();
   auto across = [&](const Eigen::Vector3d& v) { return Eigen::Vector3d(v - v.dot(a) * a); };
   Eigen::Vector3d v = Eigen::Vector3d::Zero();
+  std::string what = "the target";
   if (!run.samples.empty()) v = across(run.samples.front().target - run.entry);
-  if (v.norm() < 1e-6 && !run.samples.empty()) v = across(run.samples.back().tip - run.entry);
-  if (v.norm() < 1e-6) v = a.unitOrthogonal();
+  if (v.norm() < 1e-6 && !run.samples.empty()) {
+    v = across(run.samples.back().tip - run.entry);
+    what = "the final tip";
+  }
+  if (v.norm() < 1e-6) {
+    v = a.unitOrthogonal();
+    what = "an axis across it";
+  }
   *u = v.normalized();
   *w = a.cross(*u).normalized();
+  return what;
 }
 
 }  // namespace
@@ -233,14 +242,14 @@ bool write_run_plots(const RunSeries& run, const std::string& dir,
   // the tip path in the insertion plane, with the target
   {
     Eigen::Vector3d u, w;
-    plane_axes(run, &u, &w);
+    const std::string what = plane_axes(run, &u, &w);
     const Eigen::Vector3d a = run.axis.normalized();
     PlotSpec spec;
-    spec.title = name + ": tip path in the insertion plane";
+    spec.title = name + ": tip path in the plane of the insertion axis and " + what;
     spec.x_label = "depth along the insertion axis from the entry point [mm]";
-    spec.y_label = "lateral offset [mm]";
+    spec.y_label = "offset from the insertion axis [mm]";
     PlotSeries in_plane, out_of_plane, target, entry;
-    in_plane.label = "tip, in the plane (towards the target)";
+    in_plane.label = "tip, in the plane";
     in_plane.rgb = plot_colour(0);
     out_of_plane.label = "tip, out of the plane";
     out_of_plane.rgb = plot_colour(2);

@@ -485,6 +485,34 @@ TEST_F(DataOut, BadOutputDirectoriesExitWithTwoBeforeTheRun) {
   EXPECT_EQ(r.code, 2);  // CLI11: the option needs a value
 }
 
+// seed 004's assistant driving the robot: its radius estimates are exported and plotted; the
+// offline radius is eq. (4) of seed 004 at the method's modulus of the upper layer (20 kPa).
+TEST_F(DataOut, RunExportsTheMoreiraAssistantsCurvatureEstimates) {
+  const fs::path out = dir_ / "out";
+  const Result r = run("run assets/scenarios/assisted-moreira.toml --seconds 4 --csv " + q(out) +
+                       " --plots " + q(out));
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::string error;
+  const auto c = read_csv((out / "curvature.csv").string(), &error);
+  ASSERT_TRUE(c) << error;
+  EXPECT_EQ(c->header, (std::vector<std::string>{"t_s", "depth_mm", "r_offline_mm", "r_online_mm",
+                                                 "online_used", "r_fused_mm"}));
+  ASSERT_GE(c->rows.size(), 2u);  // one estimate per 1.2 s period in the tissue
+  const double r_eq4 = 17900.0 * std::pow(20e3, -0.49) + 25.98;  // [mm], E in Pa
+  double last_t = -1.0;
+  for (const auto& row : c->rows) {
+    EXPECT_GT(num(row[0]), last_t);
+    last_t = num(row[0]);
+    ASSERT_LT(num(row[1]), 22.0) << "still in the upper layer";
+    EXPECT_NEAR(num(row[2]), r_eq4, 1e-9);
+    EXPECT_TRUE(row[4] == "0" || row[4] == "1");
+    EXPECT_GT(num(row[5]), 0.0);
+  }
+  const cv::Mat img = cv::imread((out / "curvature.png").string());
+  ASSERT_FALSE(img.empty());
+  EXPECT_EQ(img.cols, 900);
+}
+
 // A teleoperated small scenario for a recording.
 const char* kTeleop = R"([scenario]
 name = "small teleop"
