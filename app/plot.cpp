@@ -102,6 +102,7 @@ struct Pass {
   int width = 0, height = 0;
   std::vector<std::array<uint8_t, 3>> colours;  // cmap0 from kFirstFree on
   std::string title, x_label, y_label;
+  PLFLT title_scale = 1.0;  // < 1: a long title in smaller characters, to fit the page
   std::vector<DrawSeries> series;
   std::vector<DrawMarker> markers;
   // legend
@@ -242,7 +243,10 @@ void draw_pass(Pass& p) {
   plwidth(kAxisWidth);
   pllsty(1);
   plbox("bcnst", 0, 0, "bcnstv", 0, 0);
-  pllab(p.x_label.c_str(), p.y_label.c_str(), p.title.c_str());
+  pllab(p.x_label.c_str(), p.y_label.c_str(), "");
+  plschr(0, p.title_scale);
+  plmtex("t", 2.0 / p.title_scale, 0.5, 0.5, p.title.c_str());  // where pllab puts it
+  plschr(0, 1.0);
   draw_legend(p);
   plend1();
 }
@@ -544,6 +548,13 @@ bool write_plot_png(const PlotSpec& spec, const std::string& path, std::string* 
         equalise(x0, x1, y0, y1, (vx1 - vx0) * page_w, (vy1 - vy0) * page_h);
       }
     }
+  }
+  {
+    // DejaVu Sans through Cairo: about 0.66 character heights per character on average
+    size_t chars = 0;
+    for (unsigned char c : pass.title) chars += (c & 0xC0) != 0x80;
+    const double est_mm = 0.7 * pass.char_mm * static_cast<double>(chars);
+    if (est_mm > 0.96 * page_w) pass.title_scale = std::max(0.5, 0.96 * page_w / est_mm);
   }
   // marker labels closer than 1.5 character heights to the previous label are left out
   {

@@ -300,7 +300,7 @@ bool write_run_plots(const RunSeries& run, const std::string& dir,
       fused.x.push_back(d);
       fused.y.push_back(units::to_mm(c.r_fused));
     }
-    spec.series = {offline, online, fused};
+    spec.series = {fused, offline, online};  // the dashed offline radius over the fused one
     if (!plot(spec, join(dir, "curvature.png"), written, error)) return false;
   }
   return true;
