@@ -143,9 +143,9 @@ std::optional<CsvTable> parse_csv(std::string_view text, const std::string& name
   t.header = std::move(records[0]);
   for (size_t r = 1; r < records.size(); ++r) {
     if (records[r].size() != t.header.size()) {
-      return fail(starts[r],
-                  "record " + std::to_string(r) + " has " + std::to_string(records[r].size()) +
-                      " fields, the header " + std::to_string(t.header.size()));
+      return fail(starts[r], "record " + std::to_string(r) + " has " +
+                                 std::to_string(records[r].size()) + " fields, the header " +
+                                 std::to_string(t.header.size()));
     }
     t.rows.push_back(std::move(records[r]));
   }

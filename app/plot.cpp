@@ -28,7 +28,7 @@ std::jmp_buf g_exit_jump;
 char g_exit_message[512];
 char g_abort_message[512];
 bool g_aborted = false;
-char g_errmsg[1024];   // plsError's buffer (set: plabort() prints nothing to stderr)
+char g_errmsg[1024];  // plsError's buffer (set: plabort() prints nothing to stderr)
 PLINT g_errcode = 0;
 
 extern "C" int on_plexit(const char* message) {
@@ -121,8 +121,8 @@ struct Pass {
   PLFLT x0 = 0, x1 = 1, y0 = 0, y1 = 1;
   // results
   PLFLT out_vx0 = 0, out_vx1 = 0, out_vy0 = 0, out_vy1 = 0;  // the viewport used
-  PLFLT page_w_mm = 0, page_h_mm = 0;                          // the page
-  PLFLT char_mm = 0;                                           // character height
+  PLFLT page_w_mm = 0, page_h_mm = 0;                        // the page
+  PLFLT char_mm = 0;                                         // character height
   PLFLT legend_w = 0, legend_h = 0;  // the legend's size, in viewport fractions
   // pass 1 also measures the legend laid out in 1..kMaxColumns columns
   static constexpr int kMaxColumns = 6;
@@ -145,8 +145,7 @@ void draw_legend(Pass& p) {
   pllegend(&w, &h,
            PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | (columns > 1 ? PL_LEGEND_ROW_MAJOR : 0),
            p.legend_position, p.legend_x, p.legend_y, 0.07, kBackground, kGrid, 1, rows,
-           columns > 1 ? columns : 0,
-           n, p.legend_opt.data(), 0.8, 0.9, 2.0, 0.0,
+           columns > 1 ? columns : 0, n, p.legend_opt.data(), 0.8, 0.9, 2.0, 0.0,
            p.legend_text_colour.data(), p.legend_text_ptr.data(), p.legend_box_colour.data(),
            p.legend_box_pattern.data(), p.legend_box_scale.data(), p.legend_box_width.data(),
            p.legend_colour.data(), p.legend_style.data(), p.legend_width.data(),
@@ -321,9 +320,9 @@ bool segment_hits_box(double ax, double ay, double bx, double by, double x0, dou
 
 std::array<uint8_t, 3> plot_colour(int i) {
   // Okabe–Ito palette (colour-blind safe), black last
-  static const std::array<uint8_t, 3> kColours[8] = {
-      {0, 114, 178}, {213, 94, 0}, {0, 158, 115}, {204, 121, 167},
-      {230, 159, 0}, {86, 180, 233}, {240, 228, 66}, {0, 0, 0}};
+  static const std::array<uint8_t, 3> kColours[8] = {{0, 114, 178},   {213, 94, 0},  {0, 158, 115},
+                                                     {204, 121, 167}, {230, 159, 0}, {86, 180, 233},
+                                                     {240, 228, 66},  {0, 0, 0}};
   return kColours[((i % 8) + 8) % 8];
 }
 

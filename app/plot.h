@@ -14,8 +14,8 @@ namespace acus::app {
 /// One curve or point set.
 struct PlotSeries {
   enum class Style { Line, Dashed, Points };
-  std::string label;                    // legend text; empty: not in the legend
-  std::vector<double> x, y;             // same length; non-finite points are skipped
+  std::string label;         // legend text; empty: not in the legend
+  std::vector<double> x, y;  // same length; non-finite points are skipped
   std::array<uint8_t, 3> rgb{31, 119, 180};
   Style style = Style::Line;
 };
@@ -23,7 +23,7 @@ struct PlotSeries {
 /// A vertical line across the plot at x, e.g. an event (puncture, layer exit).
 struct PlotMarker {
   double x = 0.0;
-  std::string label;                    // written along the line near the top; may be empty
+  std::string label;  // written along the line near the top; may be empty
   std::array<uint8_t, 3> rgb{110, 110, 110};
 };
 
@@ -31,17 +31,17 @@ struct PlotMarker {
 struct PlotSpec {
   std::string title, x_label, y_label;  // UTF-8; the labels should name their units
   std::vector<PlotSeries> series;
-  std::vector<PlotMarker> markers;      // drawn dashed, behind the series
-  int width = 900, height = 560;        // [px]
-  bool equal_axes = false;              // one unit on x is as long as one on y (paths)
+  std::vector<PlotMarker> markers;  // drawn dashed, behind the series
+  int width = 900, height = 560;    // [px]
+  bool equal_axes = false;          // one unit on x is as long as one on y (paths)
 };
 
 /// Where write_plot_png put the plot area, for tests and callers that annotate the PNG.
 struct PlotFrame {
   double left = 0, right = 0, top = 0, bottom = 0;  // plot area in image pixels (y down)
   double x0 = 0, x1 = 0, y0 = 0, y1 = 0;            // the data range it spans
-  bool legend_inside = true;            // the legend sits in a corner of the plot area (no
-                                        // data there), else below it
+  bool legend_inside = true;  // the legend sits in a corner of the plot area (no data there),
+                              // else below it
 };
 
 /// A qualitative colour of index i (a colour-blind-safe cycle of 8).

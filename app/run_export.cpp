@@ -48,8 +48,8 @@ std::vector<std::string> event_header() {
 std::vector<std::vector<std::string>> event_rows(const std::vector<sim::SimEvent>& events) {
   std::vector<std::vector<std::string>> rows;
   for (const sim::SimEvent& e : events) {
-    rows.push_back({num(e.t_s), e.kind, e.layer >= 0 ? e.layer_name : std::string(),
-                    mm(e.depth_m), mm(e.material_depth_m), e.rupture ? "1" : "0"});
+    rows.push_back({num(e.t_s), e.kind, e.layer >= 0 ? e.layer_name : std::string(), mm(e.depth_m),
+                    mm(e.material_depth_m), e.rupture ? "1" : "0"});
   }
   return rows;
 }
@@ -113,7 +113,8 @@ bool prepare_output_dir(const std::string& dir, const std::string& option, std::
   };
   if (dir.empty()) return fail("empty directory name");
   std::error_code ec;
-  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec)) return fail("exists and is not a directory");
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+    return fail("exists and is not a directory");
   fs::create_directories(dir, ec);
   if (ec) return fail("cannot create the directory: " + ec.message());
   // can files be made in it?
@@ -131,11 +132,11 @@ bool write_run_csv(const RunSeries& run, const std::string& dir, std::vector<std
   std::vector<std::vector<std::string>> tip, force;
   for (const RunSample& s : run.samples) {
     tip.push_back({num(s.time), mm(s.tip.x()), mm(s.tip.y()), mm(s.tip.z())});
-    force.push_back({num(s.time), num(s.force.x()), num(s.force.y()), num(s.force.z()),
-                     mm(s.depth)});
+    force.push_back(
+        {num(s.time), num(s.force.x()), num(s.force.y()), num(s.force.z()), mm(s.depth)});
   }
-  if (!write_table(join(dir, "tip_trajectory.csv"), {"t_s", "x_mm", "y_mm", "z_mm"}, tip,
-                   written, error) ||
+  if (!write_table(join(dir, "tip_trajectory.csv"), {"t_s", "x_mm", "y_mm", "z_mm"}, tip, written,
+                   error) ||
       !write_table(join(dir, "base_force.csv"), {"t_s", "fx_n", "fy_n", "fz_n", "depth_mm"}, force,
                    written, error) ||
       !write_table(join(dir, "events.csv"), event_header(), event_rows(run.events), written,
@@ -148,10 +149,10 @@ bool write_run_csv(const RunSeries& run, const std::string& dir, std::vector<std
       rows.push_back({num(c.time), mm(c.depth), mm(c.r_offline), mm(c.r_online),
                       c.online_used ? "1" : "0", mm(c.r_fused)});
     }
-    if (!write_table(join(dir, "curvature.csv"),
-                     {"t_s", "depth_mm", "r_offline_mm", "r_online_mm", "online_used",
-                      "r_fused_mm"},
-                     rows, written, error)) {
+    if (!write_table(
+            join(dir, "curvature.csv"),
+            {"t_s", "depth_mm", "r_offline_mm", "r_online_mm", "online_used", "r_fused_mm"}, rows,
+            written, error)) {
       return false;
     }
   }
@@ -221,8 +222,8 @@ bool write_run_plots(const RunSeries& run, const std::string& dir,
     PlotSeries truth, tracked;
     truth.label = "needle tip (simulation)";
     truth.rgb = plot_colour(0);
-    tracked.label = "tracked tip (" + (run.assistant.empty() ? std::string("assistant")
-                                                             : run.assistant) + ")";
+    tracked.label =
+        "tracked tip (" + (run.assistant.empty() ? std::string("assistant") : run.assistant) + ")";
     tracked.rgb = plot_colour(1);
     tracked.style = PlotSeries::Style::Dashed;
     for (const RunSample& s : run.samples) {
@@ -337,36 +338,46 @@ bool write_recording_csv(const Recording& rec, const std::string& dir,
   for (const StepRecord& s : rec.steps) {
     const Eigen::Vector3d b = s.needle_base.translation();
     const Eigen::Vector3d ax = s.needle_base.linear().col(2);
-    std::vector<std::string> r = {integer(s.step),          num(s.time),
-                                  mm(b.x()),                mm(b.y()),
-                                  mm(b.z()),                num(ax.x()),
-                                  num(ax.y()),              num(ax.z()),
-                                  mm(s.tip.x()),            mm(s.tip.y()),
-                                  mm(s.tip.z()),            num(s.base_force.x()),
-                                  num(s.base_force.y()),    num(s.base_force.z()),
-                                  num(s.base_torque.x()),   num(s.base_torque.y()),
-                                  num(s.base_torque.z()),   mm(s.insertion_depth),
+    std::vector<std::string> r = {integer(s.step),
+                                  num(s.time),
+                                  mm(b.x()),
+                                  mm(b.y()),
+                                  mm(b.z()),
+                                  num(ax.x()),
+                                  num(ax.y()),
+                                  num(ax.z()),
+                                  mm(s.tip.x()),
+                                  mm(s.tip.y()),
+                                  mm(s.tip.z()),
+                                  num(s.base_force.x()),
+                                  num(s.base_force.y()),
+                                  num(s.base_force.z()),
+                                  num(s.base_torque.x()),
+                                  num(s.base_torque.y()),
+                                  num(s.base_torque.z()),
+                                  mm(s.insertion_depth),
                                   integer(s.tip_layer)};
     for (int i = 0; i < 3; ++i) r.push_back(s.has_em ? mm(s.em_tip[i]) : std::string());
     steps.push_back(std::move(r));
   }
-  if (!write_table(join(dir, "steps.csv"),
-                   {"step", "t_s", "base_x_mm", "base_y_mm", "base_z_mm", "axis_x", "axis_y",
-                    "axis_z", "tip_x_mm", "tip_y_mm", "tip_z_mm", "fx_n", "fy_n", "fz_n",
-                    "tx_nm", "ty_nm", "tz_nm", "insertion_depth_mm", "tip_layer", "em_x_mm",
-                    "em_y_mm", "em_z_mm"},
-                   steps, written, error)) {
+  if (!write_table(
+          join(dir, "steps.csv"),
+          {"step",      "t_s",     "base_x_mm", "base_y_mm", "base_z_mm", "axis_x",
+           "axis_y",    "axis_z",  "tip_x_mm",  "tip_y_mm",  "tip_z_mm",  "fx_n",
+           "fy_n",      "fz_n",    "tx_nm",     "ty_nm",     "tz_nm",     "insertion_depth_mm",
+           "tip_layer", "em_x_mm", "em_y_mm",   "em_z_mm"},
+          steps, written, error)) {
     return false;
   }
 
   std::vector<std::string> tick_header = {
-      "tick",         "t_s",          "master_t_s",   "master_x_mm",  "master_y_mm",
-      "master_z_mm",  "master_qw",    "master_qx",    "master_qy",    "master_qz",
-      "grasp_mm",     "pedal",        "estop",        "reinit",       "master_fx_n",
-      "master_fy_n",  "master_fz_n",  "safety",       "flags",        "tool_x_mm",
-      "tool_y_mm",    "tool_z_mm",    "tool_qw",      "tool_qx",      "tool_qy",
-      "tool_qz"};
-  for (uint32_t j = 0; j < h.joint_count; ++j) tick_header.push_back("q" + std::to_string(j) + "_si");
+      "tick",      "t_s",       "master_t_s",  "master_x_mm", "master_y_mm", "master_z_mm",
+      "master_qw", "master_qx", "master_qy",   "master_qz",   "grasp_mm",    "pedal",
+      "estop",     "reinit",    "master_fx_n", "master_fy_n", "master_fz_n", "safety",
+      "flags",     "tool_x_mm", "tool_y_mm",   "tool_z_mm",   "tool_qw",     "tool_qx",
+      "tool_qy",   "tool_qz"};
+  for (uint32_t j = 0; j < h.joint_count; ++j)
+    tick_header.push_back("q" + std::to_string(j) + "_si");
   for (const char* c : {"env_fx_n", "env_fy_n", "env_fz_n", "ft_fx_n", "ft_fy_n", "ft_fz_n",
                         "ft_tx_nm", "ft_ty_nm", "ft_tz_nm"}) {
     tick_header.push_back(c);
@@ -380,14 +391,32 @@ bool write_recording_csv(const Recording& rec, const std::string& dir,
     const Eigen::Quaterniond tq(t.tool.linear());
     const auto safety = static_cast<devices::SafetyState>(t.safety_state);
     std::vector<std::string> r = {
-        integer(t.tick), num(t.time), num(t.master.time), mm(mp.x()), mm(mp.y()), mm(mp.z()),
-        num(mq.w()), num(mq.x()), num(mq.y()), num(mq.z()), mm(t.master.grasp),
-        t.master.buttons.pedal ? "1" : "0", t.master.buttons.estop ? "1" : "0",
-        t.master.buttons.reinit ? "1" : "0", num(t.master_force.x()), num(t.master_force.y()),
+        integer(t.tick),
+        num(t.time),
+        num(t.master.time),
+        mm(mp.x()),
+        mm(mp.y()),
+        mm(mp.z()),
+        num(mq.w()),
+        num(mq.x()),
+        num(mq.y()),
+        num(mq.z()),
+        mm(t.master.grasp),
+        t.master.buttons.pedal ? "1" : "0",
+        t.master.buttons.estop ? "1" : "0",
+        t.master.buttons.reinit ? "1" : "0",
+        num(t.master_force.x()),
+        num(t.master_force.y()),
         num(t.master_force.z()),
         t.safety_state <= 4 ? std::string(devices::to_string(safety)) : integer(t.safety_state),
-        integer(t.flags), mm(tp.x()), mm(tp.y()), mm(tp.z()), num(tq.w()), num(tq.x()),
-        num(tq.y()), num(tq.z())};
+        integer(t.flags),
+        mm(tp.x()),
+        mm(tp.y()),
+        mm(tp.z()),
+        num(tq.w()),
+        num(tq.x()),
+        num(tq.y()),
+        num(tq.z())};
     for (uint32_t j = 0; j < h.joint_count; ++j) {
       r.push_back(j < t.joints.size() ? num(t.joints[j]) : std::string());
     }

@@ -19,20 +19,20 @@ struct RunSample {
   Eigen::Vector3d tip = Eigen::Vector3d::Zero();            // needle tip (truth), world [m]
   Eigen::Vector3d force = Eigen::Vector3d::Zero();          // base force, world [N]
   Eigen::Vector3d needle_axis = -Eigen::Vector3d::UnitZ();  // the base's axis (unit)
-  double depth = 0.0;          // insertion depth: tip beyond the entry point along the axis [m]
-  Eigen::Vector3d target = Eigen::Vector3d::Zero();         // the target then [m]
-  bool tracked = false;        // the assistant had a tracked tip-target distance
-  double tracked_distance = 0.0;                            // that distance [m]
+  double depth = 0.0;  // insertion depth: tip beyond the entry point along the axis [m]
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  // the target then [m]
+  bool tracked = false;           // the assistant had a tracked tip-target distance
+  double tracked_distance = 0.0;  // that distance [m]
 };
 
 /// Everything `acus run` exports.
 struct RunSeries {
-  std::string name;                                         // scenario name (plot titles)
-  Eigen::Vector3d entry = Eigen::Vector3d::Zero();          // planned entry point [m]
-  Eigen::Vector3d axis = -Eigen::Vector3d::UnitZ();         // planned insertion axis (unit)
-  std::vector<RunSample> samples;                           // every step
+  std::string name;                                  // scenario name (plot titles)
+  Eigen::Vector3d entry = Eigen::Vector3d::Zero();   // planned entry point [m]
+  Eigen::Vector3d axis = -Eigen::Vector3d::UnitZ();  // planned insertion axis (unit)
+  std::vector<RunSample> samples;                    // every step
   std::vector<sim::SimEvent> events;
-  std::string assistant;                                    // the assistant's method
+  std::string assistant;  // the assistant's method
   // seed 004's curvature estimates (offline, online fit, fused radius), when the run's
   // assistant is moreira-curvature; empty otherwise
   std::vector<guidance::moreira::CurvatureRecord> curvature;

@@ -49,7 +49,7 @@ acus_test(app_tests
           app/assistant_session_test.cpp
           app/cem_planning_experiment_test.cpp
           app/igtl_server_test.cpp
-          app/run_export_test.cpp
+          app/run_export_test.cpp app/csv_test.cpp app/plot_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI acus::openigtlink)
 add_dependencies(app_tests acus)
 
