@@ -34,6 +34,7 @@ add_library(acus_app_core
   ct_command.cpp
   us_command.cpp
   experiments/cem_planning.cpp
+  experiments/chang_workflow.cpp
   igtl_receiver.cpp
   igtl_server.cpp
   igtl_session.cpp

@@ -930,7 +930,8 @@ void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
 void read_ct(const Reader& t, devices::CtScannerParams& ct, const std::vector<Pose>& references) {
   t.allow_only({"voxel_mm", "roi_min_mm", "roi_max_mm", "margin_mm", "frame_origin_mm",
                 "frame_rpy_deg", "air_hu", "needle_hu", "marker_hu", "holder_hu",
-                "marker_diameter_mm", "markers_mm", "supersampling", "psf_mm", "noise_hu", "seed"});
+                "marker_diameter_mm", "markers_mm", "supersampling", "psf_mm", "noise_hu", "seed",
+                "marker_position_error_mm", "marker_error_seed"});
   t.get_number("voxel_mm", ct.voxel_size, units::kMm, Range::at_least(0.05).at_most(10));
   Eigen::Vector3d v;
   if (t.get_vector<3>("roi_min_mm", v, units::kMm, Range::any())) ct.roi_min = v;
@@ -968,6 +969,9 @@ void read_ct(const Reader& t, devices::CtScannerParams& ct, const std::vector<Po
   t.get_number("psf_mm", ct.psf_sigma, units::kMm, Range::at_least(0).at_most(10));
   t.get_number("noise_hu", ct.noise_sigma, 1.0, Range::at_least(0).at_most(10000));
   t.get_integer("seed", ct.seed, Range::at_least(0));
+  t.get_number("marker_position_error_mm", ct.marker_position_error, units::kMm,
+               Range::at_least(0).at_most(5));
+  t.get_integer("marker_error_seed", ct.marker_error_seed, Range::at_least(0));
 }
 
 // [devices.ultrasound]: the simulated B-mode probe (devices/ultrasound.h;

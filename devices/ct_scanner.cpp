@@ -187,13 +187,31 @@ double default_layer_hu(const sim::Material& m) {
   return m.rigid ? 1000.0 : 40.0;
 }
 
-CtScanner::CtScanner(CtScannerParams params) : params_(std::move(params)) {}
+CtScanner::CtScanner(CtScannerParams params) : params_(std::move(params)) {
+  // the fault model: each marker displaced in its holder by an isotropic Gaussian, from a
+  // stream of its own (the scan noise's seed does not move the markers)
+  std::mt19937_64 rng(params_.marker_error_seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (const CtMarkerHolder& h : params_.holders) {
+    std::vector<Eigen::Vector3d> real;
+    for (const Eigen::Vector3d& m : h.markers) {
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      if (params_.marker_position_error > 0.0) {
+        d = params_.marker_position_error * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+      }
+      real.push_back(m + d);
+    }
+    real_markers_.push_back(std::move(real));
+  }
+}
 
 CtTruth CtScanner::truth(const sim::Snapshot& world) const {
   CtTruth t;
   const Pose to_ct = params_.frame.inverse();
-  for (const CtMarkerHolder& h : params_.holders) {
-    for (const Eigen::Vector3d& m : h.markers) t.markers.push_back(to_ct * (h.reference * m));
+  for (size_t h = 0; h < params_.holders.size(); ++h) {
+    for (const Eigen::Vector3d& m : real_markers_[h]) {
+      t.markers.push_back(to_ct * (params_.holders[h].reference * m));
+    }
   }
   for (const Eigen::Vector3f& p : world.needle) t.needle.push_back(to_ct * p.cast<double>());
   t.needle_tip = to_ct * world.needle_tip;
@@ -225,10 +243,12 @@ CtScan CtScanner::scan(const sim::Snapshot& world, const CtProgress& progress) c
     Eigen::Vector3d lo, hi;  // in the reference frame [m]
   };
   std::vector<HolderBox> holder_boxes;
-  for (const CtMarkerHolder& h : p.holders) {
-    if (h.markers.empty()) continue;
-    Eigen::Vector3d lo = h.markers.front(), hi = h.markers.front();
-    for (const Eigen::Vector3d& m : h.markers) {
+  for (size_t k = 0; k < p.holders.size(); ++k) {
+    const CtMarkerHolder& h = p.holders[k];
+    const std::vector<Eigen::Vector3d>& real = real_markers_[k];  // the spheres as printed
+    if (real.empty()) continue;
+    Eigen::Vector3d lo = real.front(), hi = real.front();
+    for (const Eigen::Vector3d& m : real) {
       lo = lo.cwiseMin(m);
       hi = hi.cwiseMax(m);
     }

@@ -93,6 +93,14 @@ struct CtScannerParams {
   double psf_sigma = 0.3e-3;            // Gaussian point-spread function, std [m]; 0: none
   double noise_sigma = 20.0;            // Gaussian noise per voxel, std [HU]
   uint64_t seed = 1;                    // noise seed (deterministic)
+  // fault model (default off): the markers' real positions differ from the holders' CAD
+  // layout (`holders[h].markers`, what the registration knows), as printing and fitting the
+  // copper spheres leaves them (seed 003's ICP error of 1.02 mm has this source)
+  double marker_position_error = 0.0;   // std of each marker's displacement in its holder,
+                                        // per coordinate of the holder's frame [m]
+  uint64_t marker_error_seed = 1;       // seed of the displacements: a property of the
+                                        // printed holders, not of a scan (same seed, same
+                                        // holders whatever the noise seed)
   int64_t max_voxels = 400'000'000;     // refuse larger scans (memory: 2 bytes per voxel)
 };
 
@@ -111,7 +119,8 @@ struct CtScan {
 
 /// Ground truth of the scene in F_c, for tests and for errors against the truth.
 struct CtTruth {
-  std::vector<Eigen::Vector3d> markers;  // marker centres in F_c [m], holder by holder
+  std::vector<Eigen::Vector3d> markers;  // real marker centres in F_c [m] (with the fault
+                                         // model's displacements), holder by holder
   Eigen::Vector3d needle_tip = Eigen::Vector3d::Zero();  // in F_c [m]
   std::vector<Eigen::Vector3d> needle;   // needle polyline in F_c [m], base first
 };
@@ -129,8 +138,13 @@ class CtScanner {
 
   const CtScannerParams& params() const { return params_; }
 
+  /// The real marker centres of every holder in its reference's frame: the CAD layout plus the
+  /// fault model's displacements (marker_position_error, drawn once from marker_error_seed) [m].
+  const std::vector<std::vector<Eigen::Vector3d>>& real_markers() const { return real_markers_; }
+
  private:
   CtScannerParams params_;
+  std::vector<std::vector<Eigen::Vector3d>> real_markers_;  // per holder, reference frame [m]
 };
 
 }  // namespace acus::devices

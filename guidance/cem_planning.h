@@ -267,6 +267,8 @@ class CemPlanningAssistant final : public Assistant {
   /// Uses a plan made elsewhere (tests, a replay).
   void set_plan(CemPlanResult result);
   bool planned() const { return planned_; }
+  /// The parameters it was built with.
+  const CemAssistantParams& params() const { return p_; }
   const CemPlanResult& plan_result() const { return result_; }
 
   /// One tracker update: returns the assistance; command() is the next driver command.

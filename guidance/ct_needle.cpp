@@ -122,9 +122,17 @@ NeedleFit fit_needle(const NeedleSegmentation& seg, const Eigen::Vector3d& towar
     fit.error = "the needle is shorter than two slices";
     return fit;
   }
-  // the fitted line: least squares through the centroids
-  const Eigen::Vector3d cm = mean_of(fit.centroids);
-  Eigen::Vector3d axis = main_direction(fit.centroids, cm);
+  // the fitted line: least squares through the centroids (with fit_length, only those near
+  // the tip's end: a steered needle is curved, and a line through all of it misses the tip)
+  std::vector<Eigen::Vector3d> used;
+  for (const auto& c : fit.centroids) {
+    if (!(p.fit_length > 0.0) || (c - fit.centroids.back()).dot(dir) >= -p.fit_length - 1e-12) {
+      used.push_back(c);
+    }
+  }
+  if (used.size() < 2) used.assign(fit.centroids.end() - 2, fit.centroids.end());
+  const Eigen::Vector3d cm = mean_of(used);
+  Eigen::Vector3d axis = main_direction(used, cm);
   if (axis.dot(dir) < 0.0) axis = -axis;
   fit.axis = axis;
   // slice compensation: the direction from centroid N-1 to N; the last slice's points

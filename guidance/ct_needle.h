@@ -45,6 +45,9 @@ NeedleSegmentation segment_needle(const devices::CtVolume& v, const NeedleSegmen
 struct NeedleFitParams {
   double slice = 1e-3;          // slice thickness along the main direction [m]
   double tip_compensation = 0;  // L_c of eq. (11) [m]; see tip_compensation()
+  double fit_length = 0;        // the line is fitted through the centroids within this
+                                // distance (along the main direction) of the last one: the
+                                // tip's end of a bent needle [m]; 0: all of them
 };
 
 /// Eq. (11) of seed 003: L_c = sqrt(L_b^2 - D^2), L_b the bevel's (slanted) length and D the

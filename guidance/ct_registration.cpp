@@ -194,6 +194,23 @@ std::vector<Eigen::Vector3d> markers_in_reference0(
 
 Eigen::Vector3d average(const std::vector<Eigen::Vector3d>& samples) { return mean_of(samples); }
 
+Pose average_pose(const std::vector<Pose>& poses) {
+  Pose out = Pose::Identity();
+  if (poses.empty()) return out;
+  Eigen::Matrix3d r = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  for (const Pose& p : poses) {
+    r += p.linear();
+    t += p.translation();
+  }
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  out.linear() = svd.matrixU() * d * svd.matrixV().transpose();
+  out.translation() = t / static_cast<double>(poses.size());
+  return out;
+}
+
 FrameRegistration three_point_frame(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
                                     const Eigen::Vector3d& p2, const Eigen::Vector3d& p3,
                                     double min_length) {

@@ -71,6 +71,11 @@ std::vector<Eigen::Vector3d> markers_in_reference0(const std::vector<Pose>& refe
 /// Mean of tip samples (seed 003 takes 50 per position) [m]; zero for none.
 Eigen::Vector3d average(const std::vector<Eigen::Vector3d>& samples);
 
+/// Mean of poses measured of a sensor that does not move (an EM reference): the mean
+/// translation and the proper rotation nearest (Frobenius) to the mean rotation matrix (SVD
+/// projection); identity for none.
+Pose average_pose(const std::vector<Pose>& poses);
+
 /// Result of three_point_frame().
 struct FrameRegistration {
   std::optional<Pose> T_f_w;  // maps F_w coordinates into F_f

@@ -48,6 +48,7 @@ acus_test(app_tests
           app/moreira_experiment_test.cpp
           app/assistant_session_test.cpp
           app/cem_planning_experiment_test.cpp
+          app/chang_workflow_experiment_test.cpp
           app/igtl_server_test.cpp
   LIBS acus_app_core acus::opencv nlohmann_json::nlohmann_json PkgConfig::IMGUI acus::openigtlink)
 add_dependencies(app_tests acus)
@@ -66,3 +67,7 @@ add_test(NAME experiment.cem_planning COMMAND acus experiment cem-planning --run
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(experiment.cem_planning PROPERTIES LABELS slow TIMEOUT 1800
                      PASS_REGULAR_EXPRESSION "\"experiment\": \"cem-planning\"")
+add_test(NAME experiment.chang_workflow COMMAND acus experiment chang-workflow --runs 1 --json
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(experiment.chang_workflow PROPERTIES LABELS slow TIMEOUT 3600
+                     PASS_REGULAR_EXPRESSION "\"experiment\": \"chang-workflow\"")

@@ -74,6 +74,10 @@ Scenario cem_planning_model_scenario(const Scenario& truth, double stiffness_fac
   return m;
 }
 
+Scenario cem_planning_default_model(const Scenario& truth) {
+  return cem_planning_model_scenario(truth, kStiffness, kMeshFactor, kTimeFactor);
+}
+
 guidance::DriverGeometry cem_driver_geometry(const Scenario& s) {
   guidance::DriverGeometry g;
   g.entry = s.procedure.entry_point;
@@ -83,17 +87,15 @@ guidance::DriverGeometry cem_driver_geometry(const Scenario& s) {
   return g;
 }
 
-CemCaseResult run_cem_case(const Scenario& truth, const Scenario& model,
-                           const Eigen::Vector3d& target,
-                           const std::vector<guidance::PointObstacle>& obstacles,
-                           const guidance::CemSettings& settings, uint64_t seed) {
-  CemCaseResult out;
-  std::string error;
-  std::optional<sim::Model> planning = build_scenario_model(model, nullptr, &error);
+std::unique_ptr<guidance::CemPlanningAssistant> make_cem_assistant(
+    const Scenario& truth, const Scenario& model, const Eigen::Vector3d& target,
+    const std::vector<guidance::PointObstacle>& obstacles, const guidance::CemSettings& settings,
+    std::string* error) {
+  std::string why;
+  std::optional<sim::Model> planning = build_scenario_model(model, nullptr, &why);
   if (!planning) {
-    out.ok = false;
-    out.problem = "planning model: " + error;
-    return out;
+    if (error) *error = "planning model: " + why;
+    return nullptr;
   }
   guidance::CemAssistantParams params;
   params.geometry = cem_driver_geometry(truth);
@@ -102,44 +104,48 @@ CemCaseResult run_cem_case(const Scenario& truth, const Scenario& model,
   params.settings = settings;
   params.settings.insertion_speed = truth.procedure.insertion_speed;
   params.settings.control_period = truth.model.solver.time_step;
-  guidance::CemPlanningAssistant assistant(params, std::move(*planning));
-  out.plan = assistant.plan();
-  out.warnings = out.plan.warnings;
+  return std::make_unique<guidance::CemPlanningAssistant>(params, std::move(*planning));
+}
 
-  auto world = TruthWorld::create(truth, seed, params.geometry.base_pose(0.0, 0.0, 0.0), &error);
-  if (!world) {
-    out.ok = false;
-    out.problem = error;
-    return out;
-  }
-  const double h = world->time_step();
-  const double depth = params.geometry.depth(target);
+bool track_cem_plan(TruthWorld& world, guidance::CemPlanningAssistant& assistant,
+                    const Eigen::Vector3d& target, const Eigen::Vector3d& truth_target,
+                    const std::vector<guidance::PointObstacle>& obstacles,
+                    double needle_outer_diameter, const EmTipMap& map, CemCaseResult& out,
+                    std::optional<devices::EmSample>* last_em) {
+  const guidance::CemSettings& settings = assistant.params().settings;
+  const guidance::DriverGeometry& geometry = assistant.params().geometry;
+  const double h = world.time_step();
+  const double depth = geometry.depth(target);
   // time enough for the insertion, every rotation and a margin
   const int max_steps = static_cast<int>(
-      std::ceil(((depth + params.geometry.standoff + 0.01) / params.settings.insertion_speed +
-                 20 * 3.14159265358979323846 / params.settings.max_roll_speed) /
+      std::ceil(((depth + geometry.standoff + 0.01) / settings.insertion_speed +
+                 20 * 3.14159265358979323846 / settings.max_roll_speed) /
                 h));
   out.min_clearance = std::numeric_limits<double>::infinity();
-  std::optional<devices::EmSample> last_em;
+  std::optional<devices::EmSample> last_raw, last_mapped;
   for (int k = 0; k < max_steps; ++k) {
-    guidance::Measurements m = world->measurements();
+    guidance::Measurements m = world.measurements();
+    if (m.tip) {
+      last_raw = m.tip;
+      if (map) m.tip = map(*m.tip);
+      last_mapped = m.tip;
+    }
     m.target = target;
     m.insertion = assistant.command().travel;  // the robot's encoders (it follows exactly)
     m.rotation = assistant.command().rotation;
-    if (m.tip) last_em = m.tip;
     const guidance::Assistance a = assistant.update(m);
     if (a.stale) ++out.stale_updates;
     if (assistant.last_step().flipped) ++out.tracker_flips;
     if (assistant.last_step().done) break;
-    if (!world->step(assistant.command_pose())) {
+    if (!world.step(assistant.command_pose())) {
       out.ok = false;
-      out.problem = "truth world stopped: " + world->problem();
-      return out;
+      out.problem = "truth world stopped: " + world.problem();
+      return false;
     }
-    out.executed.push_back(world->truth().needle_tip);
+    out.executed.push_back(world.truth().needle_tip);
     if (!obstacles.empty()) {
       const std::vector<Eigen::Vector3d> pts =
-          guidance::refine_polyline(needle_points(world->simulation()), 0.5e-3);
+          guidance::refine_polyline(needle_points(world.simulation()), 0.5e-3);
       if (guidance::obstacle_inside_count(pts, obstacles) > 0) out.hit_obstacle = true;
       for (const Eigen::Vector3d& x : pts) {
         for (const guidance::PointObstacle& o : obstacles) {
@@ -149,9 +155,37 @@ CemCaseResult run_cem_case(const Scenario& truth, const Scenario& model,
     }
   }
   // the needle's surface touching the obstacle counts as a hit
-  if (out.min_clearance < 0.5 * truth.model.needle.outer_diameter) out.hit_obstacle = true;
-  out.targeting_error = (world->truth().needle_tip - target).norm();
-  out.em_error = last_em ? (last_em->position - target).norm() : 0.0;
+  if (out.min_clearance < 0.5 * needle_outer_diameter) out.hit_obstacle = true;
+  out.targeting_error = (world.truth().needle_tip - truth_target).norm();
+  out.em_error = last_mapped ? (last_mapped->position - target).norm() : 0.0;
+  if (last_em) *last_em = last_raw;
+  return true;
+}
+
+CemCaseResult run_cem_case(const Scenario& truth, const Scenario& model,
+                           const Eigen::Vector3d& target,
+                           const std::vector<guidance::PointObstacle>& obstacles,
+                           const guidance::CemSettings& settings, uint64_t seed) {
+  CemCaseResult out;
+  std::string error;
+  std::unique_ptr<guidance::CemPlanningAssistant> assistant =
+      make_cem_assistant(truth, model, target, obstacles, settings, &error);
+  if (!assistant) {
+    out.ok = false;
+    out.problem = error;
+    return out;
+  }
+  out.plan = assistant->plan();
+  out.warnings = out.plan.warnings;
+
+  auto world = TruthWorld::create(truth, seed, assistant->params().geometry.base_pose(0.0, 0.0, 0.0), &error);
+  if (!world) {
+    out.ok = false;
+    out.problem = error;
+    return out;
+  }
+  track_cem_plan(*world, *assistant, target, target, obstacles, truth.model.needle.outer_diameter,
+                 {}, out);
   return out;
 }
 
@@ -165,7 +199,7 @@ int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::
   }
   result.paper = "Chang et al., needle manipulation with EM tracking for CT-guided spinal "
                  "injections (seed 003)";
-  const Scenario model = cem_planning_model_scenario(*truth, kStiffness, kMeshFactor, kTimeFactor);
+  const Scenario model = cem_planning_default_model(*truth);
   guidance::CemSettings set;  // the defaults of guidance/cem_planning.h
   std::vector<double> plan_seconds, samples, iterations, flips;
   std::vector<double> all_errors, all_em;

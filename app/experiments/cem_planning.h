@@ -5,10 +5,15 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "app/experiments/truth_world.h"
 #include "app/scenario.h"
+#include "devices/em_tracker.h"
 #include "guidance/cem_planning.h"
 
 namespace acus::app::experiments {
@@ -18,6 +23,10 @@ namespace acus::app::experiments {
 /// `time_factor`).
 Scenario cem_planning_model_scenario(const Scenario& truth, double stiffness_factor,
                                      double mesh_factor, double time_factor);
+
+/// The planning model of `acus experiment cem-planning` (and chang-workflow): every E × 0.8,
+/// element sizes × 1.5 and the time step × 2 of the truth's.
+Scenario cem_planning_default_model(const Scenario& truth);
 
 /// The driver geometry of a scenario's procedure and needle.
 guidance::DriverGeometry cem_driver_geometry(const Scenario& s);
@@ -37,6 +46,29 @@ struct CemCaseResult {
   std::vector<Eigen::Vector3d> executed;  // truth tip every step [m]
   std::vector<std::string> warnings;
 };
+
+/// The CEM planner and tracker for `target` on the planning model of `model` (the driver
+/// geometry, speed and control period from `truth`); null with `error` set when the model cannot
+/// be built. The plan is made by its plan() (or its first update).
+std::unique_ptr<guidance::CemPlanningAssistant> make_cem_assistant(
+    const Scenario& truth, const Scenario& model, const Eigen::Vector3d& target,
+    const std::vector<guidance::PointObstacle>& obstacles, const guidance::CemSettings& settings,
+    std::string* error);
+
+/// Maps an EM tip sample from the tracker's frame into the planner's (the FE simulator's).
+using EmTipMap = std::function<devices::EmSample(const devices::EmSample&)>;
+
+/// Runs the tracker of `assistant` (planned already) on `world` from where it stands until it
+/// reports done (or the time runs out): each step the newest EM tip sample, mapped by `map`
+/// (identity when empty), is its feedback and `target` (the planner's frame) its goal. Fills
+/// `out`'s executed path, flips, stale updates, obstacle clearance, `targeting_error` (truth
+/// tip − `truth_target`) and `em_error` (last mapped sample − `target`); `last_em` gets the
+/// last tip sample as measured (tracker frame). False with out.problem set when the world stops.
+bool track_cem_plan(TruthWorld& world, guidance::CemPlanningAssistant& assistant,
+                    const Eigen::Vector3d& target, const Eigen::Vector3d& truth_target,
+                    const std::vector<guidance::PointObstacle>& obstacles,
+                    double needle_outer_diameter, const EmTipMap& map, CemCaseResult& out,
+                    std::optional<devices::EmSample>* last_em = nullptr);
 
 /// Plans for `target` in the model and executes the plan with the tracker in the truth world
 /// (EM noise from `seed`).

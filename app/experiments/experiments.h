@@ -26,4 +26,8 @@ int run_moreira_curvature(const ExperimentOptions& o, ExperimentResult& result,
 /// issue 7.4, seed 003: CEM planning over a coarse FE model and plan tracking (cem_planning.cpp)
 int run_cem_planning(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
 
+/// issue 8 item 4, seed 003: the whole registration, CT, planning, insertion and post-op CT
+/// workflow of Table I (chang_workflow.cpp)
+int run_chang_workflow(const ExperimentOptions& o, ExperimentResult& result, std::string* error);
+
 }  // namespace acus::app::experiments

@@ -24,6 +24,10 @@ const std::vector<ExperimentInfo>& experiment_registry() {
        "cross-entropy planning over a coarse FE model with obstacle costs, EM-feedback plan "
        "tracking (Table I's 8 targets, obstacle case)",
        1, experiments::run_cem_planning},
+      {"chang-workflow", "003",
+       "the whole workflow of Table I: EM -> FE three-point and CT -> EM ICP registration, "
+       "pre-op CT, CEM planning, EM-tracked insertion, post-op CT needle segmentation",
+       1, experiments::run_chang_workflow},
   };
   return list;
 }

@@ -82,6 +82,7 @@ void TruthWorld::use_ultrasound(const devices::UltrasoundParams& probe,
 void TruthWorld::sample() {
   sim_->fill_snapshot(snapshot_);
   tip_fresh_ = false;
+  em_frame_fresh_ = false;
   if (us_probe_) {
     if (auto f = us_probe_->sample(snapshot_)) {
       const guidance::UsTipDetection d = guidance::detect_us_tip(*f, us_detection_);
@@ -101,9 +102,14 @@ void TruthWorld::sample() {
         tip_fresh_ = true;
       }
     }
-  } else if (auto t = tracker_->sample(snapshot_)) {
-    tip_ = t;
-    tip_fresh_ = true;
+  } else if (auto f = tracker_->sample_frame(snapshot_)) {
+    // the same draws as EmTracker::sample(), which keeps only an OK tip
+    em_frame_fresh_ = true;
+    if (f->tip_status == devices::ToolStatus::kOk) {
+      tip_ = f->tip;
+      tip_fresh_ = true;
+    }
+    em_frame_ = std::move(f);
   }
   if (auto f = force_sensor_->sample(snapshot_)) force_ = f;
 }

@@ -66,6 +66,11 @@ class TruthWorld {
   /// target) and the commanded base pose as the robot's own reading.
   guidance::Measurements measurements() const;
 
+  /// The EM tracker's newest frame (tip and reference sensors, tracker frame) and whether the
+  /// last step() made it; none with use_ultrasound() or before the first sample.
+  const std::optional<devices::EmFrame>& em_frame() const { return em_frame_; }
+  bool em_frame_fresh() const { return em_frame_fresh_; }
+
   const sim::Snapshot& truth() const { return snapshot_; }
   sim::Simulation& simulation() { return *sim_; }
   const Scenario& scenario() const { return scenario_; }
@@ -86,6 +91,8 @@ class TruthWorld {
   Pose base_ = Pose::Identity();
   std::optional<devices::EmSample> tip_;
   bool tip_fresh_ = false;
+  std::optional<devices::EmFrame> em_frame_;
+  bool em_frame_fresh_ = false;
   std::optional<devices::FtSample> force_;
   // the ultrasound tip source (use_ultrasound)
   std::unique_ptr<devices::UltrasoundProbe> us_probe_;

@@ -292,6 +292,42 @@ TEST(CtScanner, DefaultLayoutHasSixWellSeparatedMarkersAndNoSymmetry) {
   EXPECT_TRUE(t.markers[6].isApprox(Eigen::Vector3d(-0.05 + 0.012, 0.05, 0.002)));
 }
 
+TEST(CtScanner, FaultModelDisplacesEachMarkerByItsSigmaFromItsOwnSeed) {
+  CtScannerParams p;
+  p.holders = marker_holders({Pose::Identity(), Pose::Identity(), Pose::Identity()});
+  // default: the spheres sit exactly at the layout
+  {
+    const CtScanner exact(p);
+    for (size_t h = 0; h < 3; ++h) {
+      for (size_t m = 0; m < 6; ++m) EXPECT_EQ(exact.real_markers()[h][m], p.holders[h].markers[m]);
+    }
+  }
+  p.marker_position_error = 0.6 * kMm;
+  p.marker_error_seed = 7;
+  const CtScanner a(p);
+  double sum2 = 0.0;
+  int n = 0;
+  for (size_t h = 0; h < 3; ++h) {
+    for (size_t m = 0; m < 6; ++m) {
+      const Eigen::Vector3d d = a.real_markers()[h][m] - p.holders[h].markers[m];
+      sum2 += d.squaredNorm();
+      n += 3;
+    }
+  }
+  // 54 Gaussian coordinates: sum2 / sigma² is chi² with 54 degrees of freedom, whose 0.1% and
+  // 99.9% quantiles are 27.4 and 91.9 (Wilson-Hilferty)
+  EXPECT_GT(sum2 / (0.36 * kMm * kMm), 27.4);
+  EXPECT_LT(sum2 / (0.36 * kMm * kMm), 91.9);
+  EXPECT_EQ(n, 54);
+  // the truth (what is imaged) is the displaced sphere; the scan noise's seed does not move it
+  const CtTruth t = a.truth(sim::Snapshot{});
+  EXPECT_TRUE(t.markers[7].isApprox(a.real_markers()[1][1]));
+  p.seed = 99;
+  EXPECT_EQ(CtScanner(p).real_markers(), a.real_markers());
+  p.marker_error_seed = 8;
+  EXPECT_NE(CtScanner(p).real_markers()[0][0], a.real_markers()[0][0]);
+}
+
 TEST(CtScanner, ReportsProgressAndRefusesBadRegions) {
   CtScannerParams p = ideal_params();
   std::vector<double> fractions;
