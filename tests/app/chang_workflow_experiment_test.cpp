@@ -142,7 +142,7 @@ TEST(ChangWorkflow, SmallCaseThroughTheDevicesMeetsClosedFormBounds) {
   // target's depth D that is an RMS of D sqrt(2) σ_a; the origin is off by sqrt(3) σ_p RMS;
   // 3 times their RMS bounds one draw (reference 0's pose, averaged over ~300 samples, adds
   // ~0.02 mm)
-  const double sp = s->em_tracker.position_noise / std::sqrt(50.0);
+  const double sp = s->em_tracker.position_noise / std::sqrt(double(set.samples_per_point));
   const double angle = std::sqrt(2.0) * sp / 5e-3;
   const double depth = 36.92 * kMm;
   const double frame_rms = std::hypot(depth * std::sqrt(2.0) * angle, std::sqrt(3.0) * sp);
@@ -202,8 +202,10 @@ TEST(ChangWorkflow, MissingMarkersStopTheCaseWithAMessage) {
   ASSERT_TRUE(s);
   // the copper below the marker threshold (14000 HU): the pre-op CT shows no markers
   s->ct.marker_hu = 5000.0;
+  experiments::ChangSettings set = small_settings();
+  set.samples_per_point = 10;  // the registration's precision does not matter here
   const experiments::ChangCaseResult c = experiments::run_chang_case(
-      *s, experiments::cem_planning_default_model(*s), s->targets[0].position, small_settings(), 3, 4);
+      *s, experiments::cem_planning_default_model(*s), s->targets[0].position, set, 3, 4);
   EXPECT_FALSE(c.ok);
   EXPECT_EQ(c.stage, "pre-op CT");
   EXPECT_NE(c.problem.find("markers are missing"), std::string::npos) << c.problem;

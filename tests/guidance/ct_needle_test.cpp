@@ -89,6 +89,43 @@ TEST(NeedleSegmentation, FindsTheNeedleAndFitsItsTipWithinAVoxel) {
   EXPECT_LT(error, 0.46 * kMm);
 }
 
+// A steered needle is curved: a line through all of its slice centroids misses the tip; the
+// line through the centroids of its last `fit_length` does not. Points on a circular arc of
+// radius 300 mm and 60 mm length (6 mm of deflection at the end, hand-computed L²/2R), a ring of
+// 8 points of radius 0.2 mm every 0.1 mm along it.
+TEST(NeedleFit, FitLengthFollowsTheTipOfACurvedNeedle) {
+  const double R = 0.3, L = 0.06;
+  NeedleSegmentation seg;
+  Eigen::Vector3d end = Eigen::Vector3d::Zero();
+  for (int i = 0; i <= 600; ++i) {
+    const double a = (L * i / 600) / R;  // arc angle
+    const Eigen::Vector3d c(R * (1 - std::cos(a)), 0.0, -R * std::sin(a));  // down -z, bends +x
+    const Eigen::Vector3d t(std::sin(a), 0.0, -std::cos(a));
+    const Eigen::Vector3d n1 = t.cross(Eigen::Vector3d::UnitY()).normalized();
+    for (int k = 0; k < 8; ++k) {
+      const double phi = 2 * kPi * k / 8;
+      seg.points.push_back(c + 0.2 * kMm * (std::cos(phi) * n1 + std::sin(phi) * Eigen::Vector3d::UnitY()));
+    }
+    end = c;
+  }
+  EXPECT_NEAR(end.x(), L * L / (2 * R), 0.05 * kMm);  // 6 mm
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& q : seg.points) mean += q;
+  seg.centroid = mean / static_cast<double>(seg.points.size());
+  seg.direction = (end - Eigen::Vector3d::Zero()).normalized();  // a chord: near the PCA axis
+  NeedleFitParams whole, near_tip;
+  near_tip.fit_length = 5 * kMm;
+  const NeedleFit a = fit_needle(seg, Eigen::Vector3d(0, 0, -1), whole);
+  const NeedleFit b = fit_needle(seg, Eigen::Vector3d(0, 0, -1), near_tip);
+  ASSERT_TRUE(a.error.empty() && b.error.empty());
+  std::printf("curved needle: tip error %.3f mm with the whole line, %.3f mm with the last 5 mm\n",
+              (a.tip - end).norm() / kMm, (b.tip - end).norm() / kMm);
+  // the least-squares line through a parabola x²/2R over [0, L] misses its end by 1/6 of the
+  // deflection, L²/12R = 1 mm (hand-computed)
+  EXPECT_NEAR((a.tip - end).norm(), L * L / (12 * R), 0.1 * kMm);
+  EXPECT_LT((b.tip - end).norm(), 0.15 * kMm);
+}
+
 TEST(NeedleSegmentation, SaysSoWhenThereIsNoNeedle) {
   devices::CtVolume v;
   v.dims = Eigen::Vector3i(20, 20, 20);
