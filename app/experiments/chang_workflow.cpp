@@ -262,7 +262,11 @@ ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
   if (!post.volume) return fail("post-op CT", post.error);
   guidance::NeedleSegmentationParams np;
   np.threshold = settings.needle_threshold;
+  np.max_points = settings.needle_max_points;
   const guidance::NeedleSegmentation needle = guidance::segment_needle(*post.volume, np);
+  out.needle_clouds = needle.clouds;
+  out.needle_lines = needle.lines;
+  out.needle_points = static_cast<int>(needle.points.size());
   if (!needle.error.empty()) return fail("post-op CT", needle.error);
   guidance::NeedleFitParams fp;
   // eq. (11): L_b the bevel's slanted length, D the diameter: L_c = sqrt(L_b² − D²)
@@ -273,6 +277,7 @@ ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
   const Eigen::Vector3d towards_tip_c = rotate(T_c_w * T_sim_w.inverse(), g.axis.normalized());
   const guidance::NeedleFit fit = guidance::fit_needle(needle, towards_tip_c, fp);
   if (!fit.error.empty()) return fail("post-op CT", "needle fit: " + fit.error);
+  out.needle_slices = static_cast<int>(fit.centroids.size());
   const Eigen::Vector3d tip_c = fit.tip;
   out.ct_tip_f = T_f_w * (T_w_c * tip_c);
 
@@ -467,7 +472,8 @@ std::string chang_report(const Scenario& truth, const ChangSettings& settings,
       "registrations, CEM plan on the coarse model (as cem-planning), EM-feedback tracker, "
       "post-op CT, needle segmentation (eq. 10) and fit with slice and tip compensation (eq. 11)");
   std::snprintf(buf, sizeof buf,
-                "needle in CT: threshold %d HU (about half the blurred peak of the 0.5 mm wire), "
+                "needle in CT: threshold %d HU (below the bone's 1000 HU, removed by the size filter, "
+                "as the seed's low threshold; higher ones break the 0.5 mm wire into pieces), "
                 "the tip's line through the slice centroids of its last %.0f mm (the needle is "
                 "steered, so curved), tip compensation L_c = D cot(bevel) = %.2f mm",
                 settings.needle_threshold, settings.needle_fit_length * 1e3,

@@ -37,7 +37,11 @@ struct ChangSettings {
   double p2_offset = 3e-3;           // (seed 003: 8 mm and 3 mm from F_f's origin)
   double p3_guide = 5e-3;            // the guide moves this far at p2 for p3 [m] (seed 003)
   double voxel_size = 0.0;           // CT voxel edge [m]; 0: the scenario's
-  int needle_threshold = 1500;       // needle segmentation threshold [HU] (see the .cpp)
+  int needle_threshold = 800;        // needle segmentation threshold [HU]: below the bone
+                                     // (1000 HU), as the seed's "low threshold" that keeps the
+                                     // thin needle in one piece (the 0.5 mm wire's blurred
+                                     // peak is ~2000 HU in air, ~3000 in gel)
+  int needle_max_points = 20000;     // size filter: the bone layer (~10^5 voxels) goes
   double needle_fit_length = 5e-3;   // the tip's line through the last slices' centroids [m]
 };
 
@@ -57,6 +61,10 @@ struct ChangCaseResult {
   double truth_targeting = 0.0;    // truth tip − truth target
   double target_mapping_error = 0.0;  // the target through the estimated chain − truth target
   double em_frame_error = 0.0;     // |T_f_w estimated − truth| at the target (F_f) [m]
+  int needle_clouds = 0;           // post-op CT: clouds at or above the needle threshold
+  int needle_lines = 0;            // of which passed the size filter and r_line (eq. 10)
+  int needle_points = 0;           // voxels of the cloud taken for the needle
+  int needle_slices = 0;           // 1 mm slices of the fit
   int markers_found = 0;           // segmented in the pre-op CT
   int markers_expected = 0;        // in the holders' layouts
   // for the plots: points in F_f (through the estimated registrations) [m]
