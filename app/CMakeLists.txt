@@ -15,6 +15,7 @@ add_library(acus_app_core
   ui.cpp
   overlays.cpp
   slice_view.cpp
+  ct_imaging.cpp
   frame.cpp
   commands.cpp
   sim_runner.cpp

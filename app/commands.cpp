@@ -78,7 +78,7 @@ double procedure_duration(const std::string& scenario_path) {
   return load.ok() ? duration_of(*load.scenario) : 0.0;
 }
 
-int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl) {
+int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl, bool scan_ct) {
   int code = 0;
   // a teleoperated scenario: the window's keys drive a virtual master
   SessionOptions gui_options;
@@ -110,7 +110,7 @@ int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl) {
   IgtlServerOptions igtl_options;
   igtl_options.bind = igtl.bind;
   if (igtl.port) igtl_options.port = *igtl.port;
-  const int rc = run_gui(*session, &error, igtl_options, igtl.port.has_value());
+  const int rc = run_gui(*session, &error, igtl_options, igtl.port.has_value(), scan_ct);
   if (rc != 0) std::cerr << "acus: " << error << "\n";
   return rc;
 }
@@ -215,6 +215,35 @@ int cmd_screenshot(const ScreenshotOptions& o) {
   f.snapshot = &session->snapshot();
   f.scenario = &session->scenario();
   f.devices_tab = o.device_thread;
+  ImagingView imaging;
+  if (o.ct) {
+    // the GUI's scan and registration (app/ct_imaging.h), here on this thread
+    char label[48];
+    std::snprintf(label, sizeof(label), "now, t = %.2f s", session->snapshot().time);
+    std::string last_stage;
+    auto image = std::make_shared<const CtImage>(scan_and_register(
+        session->snapshot(), session->scenario(), measured_references(session->status().devices),
+        label, [&](double fr, std::string_view stage) {
+          if (stage == last_stage) return;
+          last_stage = stage;
+          std::fprintf(stderr, "acus: screenshot: CT %3.0f%% %.*s\n", 100.0 * fr,
+                       static_cast<int>(stage.size()), stage.data());
+        }));
+    if (!image->volume) {
+      std::cerr << "acus: screenshot: " << o.scenario << ": [devices.ct]: " << image->error << "\n";
+      return kExitBadInput;
+    }
+    const Eigen::Vector3i& d = image->volume->dims;
+    std::fprintf(stderr,
+                 "acus: screenshot: CT %d x %d x %d voxels, %d of %d markers, ICP RMS (eq. 12) "
+                 "%.3f mm, scan and registration %.2f s%s%s\n",
+                 d.x(), d.y(), d.z(), image->markers_found, image->markers_expected,
+                 units::to_mm(image->icp_rms), image->seconds, image->error.empty() ? "" : "; ",
+                 image->error.c_str());
+    imaging.image = image;
+    f.imaging = &imaging;
+    f.imaging_tab = !o.device_thread;
+  }
   if (write_ui_png(f, o.width, o.height, o.out, &error, &options, camera ? &*camera : nullptr) != 0) {
     std::cerr << "acus: screenshot: " << error << "\n";
     return kExitFailure;

@@ -43,6 +43,8 @@ struct ScreenshotOptions {
   bool device_thread = false;       // [teleop]: run as the window does (simulation thread paced
                                     // to real time, 1 kHz device thread), print the loop's
                                     // period statistics, show the Devices tab
+  bool ct = false;                  // scan the scene with the simulated CT first, register it
+                                    // and show the CT slice views and the Imaging tab
 };
 
 /// Options of `acus bench`.
@@ -67,7 +69,8 @@ int cmd_mesh(const MeshOptions& o);
 
 /// `acus gui [SCENARIO]`: the window; without a display (no DISPLAY or WAYLAND_DISPLAY) it
 /// says so and writes the same UI offscreen to acus-gui.png after 1 s of simulation.
-int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl = {});
+/// With `scan_ct` the window starts a pre-operative CT scan at launch (the Imaging tab).
+int cmd_gui(const std::string& scenario, const GuiIgtlOptions& igtl = {}, bool scan_ct = false);
 /// `acus run SCENARIO`: headless run, summary on stdout, optional JSON report and screenshot.
 int cmd_run(const RunOptions& o);
 /// `acus screenshot SCENARIO --out FILE.png`: offscreen picture of the whole UI.

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <ctime>
 #include <iostream>
 #include <memory>
@@ -17,13 +18,16 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
+#include "app/ct_imaging.h"
 #include "app/gl_context.h"
+#include "app/igtl_session.h"
 #include "app/imgui_gl3_backend.h"
 #include "app/sim_runner.h"
 #include "app/overlays.h"
 #include "app/ui.h"
 #include "render/colormap.h"
 #include "render/gl_api.h"
+#include "sim/core/units.h"
 
 namespace acus::app {
 
@@ -78,10 +82,66 @@ struct ViewState {
   PanelLayout layout;
 };
 
+// The GL textures of the CT slice views (ImGui's image API draws them): one per view, RGBA
+// (ImGui's shader samples colour) with the grey level in R, G and B. Destroy it while the
+// context is current.
+class SliceTextures {
+ public:
+  SliceTextures() = default;
+  ~SliceTextures() {
+    for (GLuint& t : textures_) {
+      if (t != 0) render::gl::DeleteTextures(1, &t);
+    }
+  }
+  SliceTextures(const SliceTextures&) = delete;
+  SliceTextures& operator=(const SliceTextures&) = delete;
+
+  ImTextureID upload(int slot, int width, int height, const std::vector<uint8_t>& grey) {
+    GLuint& t = textures_[static_cast<size_t>(std::clamp(slot, 0, 2))];
+    if (t == 0) {
+      render::gl::GenTextures(1, &t);
+      render::gl::BindTexture(GL_TEXTURE_2D, t);
+      render::gl::TexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+      render::gl::TexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+      render::gl::TexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+      render::gl::TexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    } else {
+      render::gl::BindTexture(GL_TEXTURE_2D, t);
+    }
+    rgba_.resize(grey.size() * 4);
+    for (size_t i = 0; i < grey.size(); ++i) {
+      rgba_[4 * i] = rgba_[4 * i + 1] = rgba_[4 * i + 2] = grey[i];
+      rgba_[4 * i + 3] = 255;
+    }
+    render::gl::PixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    render::gl::TexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, width, height, 0, GL_RGBA, GL_UNSIGNED_BYTE,
+                           rgba_.data());
+    render::gl::BindTexture(GL_TEXTURE_2D, 0);
+    return reinterpret_cast<ImTextureID>(static_cast<intptr_t>(t));
+  }
+
+  // Points `view`'s upload at these textures (and forgets the old ones' cache).
+  void attach(ImagingView& view) {
+    for (SliceCache& c : view.cache) c = SliceCache{};
+    view.upload = [this](int slot, int w, int h, const std::vector<uint8_t>& grey) {
+      return upload(slot, w, h, grey);
+    };
+  }
+  static void detach(ImagingView& view) {
+    for (SliceCache& c : view.cache) c = SliceCache{};
+    view.upload = nullptr;
+  }
+
+ private:
+  GLuint textures_[3] = {0, 0, 0};
+  std::vector<uint8_t> rgba_;
+};
+
 // Builds one whole-UI frame (ImGui panels, controls, labels, colour bar) for a display of
 // `width` x `height`; ImGui::Render() is called, drawing is left to draw_frame().
 ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::Marker>& markers,
-                            std::vector<render::PathOverlay>& paths) {
+                            std::vector<render::PathOverlay>& paths,
+                            PanelRequests* panel_requests = nullptr) {
   const ImVec2 display = ImGui::GetIO().DisplaySize;
   const UiLayout layout = compute_layout(display.x, display.y);
   fit_camera_to_layout(layout, v.camera);
@@ -89,8 +149,10 @@ ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::
     v.options.von_mises_max = render::auto_stress_range(f.snapshot->node_von_mises);
   }
   const ControlRequests r = draw_controls(f, v.options);
-  draw_panels(f, v.options, v.layout);
+  const PanelRequests pr = draw_panels(f, v.options, v.layout);
+  if (panel_requests) *panel_requests = pr;
   markers = session_markers(*f.scenario, *f.status, *f.snapshot);
+  for (auto& o : obstacle_markers(*f.status)) markers.push_back(std::move(o));
   paths = session_paths(*f.scenario, *f.status);
   for (auto& arrow : suggestion_arrows(*f.scenario, *f.status, *f.snapshot)) paths.push_back(std::move(arrow));
   draw_marker_labels(markers, v.camera);
@@ -107,6 +169,19 @@ void draw_frame(render::Renderer& renderer, const sim::Snapshot& snapshot, const
   renderer.draw(snapshot, v.camera, markers, paths, v.options, width, height);
   imgui_gl3_render(ImGui::GetDrawData());
 }
+
+}  // namespace
+
+std::vector<Pose> measured_references(const DevicesView& d) {
+  std::vector<Pose> refs;
+  for (size_t i = 0; i < d.em_reference_poses.size() && i < d.em_reference_seen.size(); ++i) {
+    if (!d.em_reference_seen[i]) break;
+    refs.push_back(d.em_reference_poses[i]);
+  }
+  return refs;
+}
+
+namespace {
 
 UiFrame frame_of(const Session& session) {
   UiFrame f;
@@ -140,6 +215,14 @@ int write_ui_png(const UiFrame& f, int width, int height, const std::string& png
   io.DisplaySize = ImVec2(static_cast<float>(width), static_cast<float>(height));
   io.DeltaTime = 1.0f / 60.0f;
 
+  SliceTextures textures;  // after the context: destroyed while it is current
+  if (f.imaging) textures.attach(*f.imaging);
+  struct Detach {
+    ImagingView* view;
+    ~Detach() {
+      if (view) SliceTextures::detach(*view);
+    }
+  } detach{f.imaging};
   ViewState v;
   if (options) v.options = *options;
   if (camera) {
@@ -208,7 +291,7 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
 }
 
 int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_options,
-            bool start_igtl) {
+            bool start_igtl, bool scan_ct) {
   auto window = WindowContext::create("Acus - " + session.scenario().name, 1280, 800, error);
   if (!window) return 1;
   auto renderer = make_renderer(&WindowContext::get_proc, error);
@@ -244,6 +327,14 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
   speeds.insertion = scenario.procedure.insertion_speed;
   std::vector<render::Marker> markers;
   std::vector<render::PathOverlay> paths;
+  // CT (issue 8): scans on a worker thread from the newest snapshot or the t = 0 one
+  SliceTextures textures;
+  ImagingView imaging;
+  textures.attach(imaging);
+  CtScanJob ct_job;
+  sim::Snapshot preop;  // the session's state at step 0 (the pre-operative scene)
+  bool have_preop = false;
+  int64_t preop_publication = -1;
   // OpenIGTLink: started and stopped from the Controls panel; the simulation thread publishes
   IgtlView igtl_view;
   igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl_options.port);
@@ -255,6 +346,10 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
       igtl_view.error = e;
       if (!igtl) std::cerr << "acus: " << e << "\n";
       if (igtl) igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl->port());
+      // the newest GUI scan, for clients that ask (GET_IMAGE)
+      if (igtl && imaging.image && imaging.image->volume) {
+        igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*imaging.image->volume)));
+      }
       runner.post_igtl(igtl);
     } else if (!on && igtl) {
       runner.post_igtl(nullptr);  // the simulation thread lets go of it; the last owner joins it
@@ -276,7 +371,28 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
         igtl_view.frames_dropped += c.frames_dropped;
       }
     }
+    if (pub.status.step == 0 && pub.publications != preop_publication) {
+      preop = snapshot;  // after a reset too
+      have_preop = true;
+      preop_publication = pub.publications;
+    }
+    if (ct_job.poll()) {
+      imaging.image = ct_job.image();
+      const CtImage& im = *imaging.image;
+      std::fprintf(stderr, "acus: CT %s: %d of %d markers, ICP RMS (eq. 12) %.3f mm, scan and "
+                   "registration %.2f s (worker thread)%s%s\n",
+                   im.label.c_str(), im.markers_found, im.markers_expected,
+                   units::to_mm(im.icp_rms), im.seconds, im.error.empty() ? "" : "; ",
+                   im.error.c_str());
+      if (igtl && imaging.image->volume) {
+        igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*imaging.image->volume)));
+      }
+    }
+    imaging.busy = ct_job.busy();
+    imaging.progress = ct_job.progress();
+    if (imaging.busy) imaging.stage = ct_job.stage();
     UiFrame f;
+    f.imaging = &imaging;
     f.igtl = &igtl_view;
     f.status = &pub.status;
     f.snapshot = &snapshot;
@@ -301,7 +417,23 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
       }
       if (io.MouseWheel != 0.0f) v.camera.zoom(std::pow(0.88f, io.MouseWheel));
     }
-    const ControlRequests req = build_frame(f, v, markers, paths);
+    PanelRequests panel;
+    const ControlRequests req = build_frame(f, v, markers, paths, &panel);
+    if (scan_ct && have_preop) {
+      panel.scan_preop = true;  // --ct: the pre-operative scan at launch
+      scan_ct = false;
+    }
+    if (panel.scan_now || (panel.scan_preop && have_preop)) {
+      const std::vector<Pose> refs = measured_references(pub.status.devices);
+      char label[48];
+      std::snprintf(label, sizeof(label), "%s, t = %.2f s", panel.scan_now ? "now" : "pre-op",
+                    panel.scan_now ? snapshot.time : preop.time);
+      ct_job.start(panel.scan_now ? snapshot : preop, scenario, refs, label);
+    }
+    if (panel.cancel_scan) ct_job.cancel();
+    if (panel.target) runner.post_target(*panel.target);
+    if (panel.obstacle) runner.post_obstacle(*panel.obstacle);
+    if (panel.clear_obstacles) runner.post(RunnerCommand::ClearObstacles);
 
     bool toggle = req.toggle_running;
     bool reframe = req.frame_view;

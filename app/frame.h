@@ -13,6 +13,10 @@
 
 namespace acus::app {
 
+/// The EM reference poses measured so far, in order, up to the first never measured (for the
+/// CT registration, app/ct_imaging.h).
+std::vector<Pose> measured_references(const DevicesView& devices);
+
 /// Draws one frame of the whole UI (3D view, panels, slice views) offscreen at width x height
 /// pixels and writes it to `png_path`; returns 0, or 1 with `error` set (no OSMesa context,
 /// missing GL functions, unwritable file). `options` and `camera` override the standard view
@@ -39,8 +43,10 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
 /// (front, side, top, along the needle, three-quarter), W/S/arrows/Q/E drive the needle base in
 /// manual mode. Returns 0 when closed, or 1 with `error` set when no window can be opened.
 /// The Controls panel starts and stops an OpenIGTLink server with `igtl` (app/igtl_server.h);
-/// `start_igtl` starts it at launch.
+/// `start_igtl` starts it at launch; `scan_ct` starts a pre-operative CT scan at launch (the
+/// Imaging tab; scans run on a worker thread, app/ct_imaging.h, and each finished one is
+/// reported on stderr).
 int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl = {},
-            bool start_igtl = false);
+            bool start_igtl = false, bool scan_ct = false);
 
 }  // namespace acus::app

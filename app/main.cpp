@@ -51,6 +51,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 65535));
   gui->add_option("--igtl-bind", gui_igtl.bind, "Address the OpenIGTLink server listens on")
       ->capture_default_str();
+  bool gui_ct = false;
+  gui->add_flag("--ct", gui_ct,
+                "Start a pre-operative CT scan at launch (the Imaging tab; the slice views show "
+                "the CT once it is registered)");
 
   RunOptions run;
   auto* run_cmd = cli.add_subcommand("run", "Run a scenario headless and print a summary");
@@ -93,6 +97,9 @@ int main(int argc, char** argv) {
   shot_cmd->add_flag("--device-thread", shot.device_thread,
                      "[teleop]: run as the window does (real-time pacing, the 1 kHz device "
                      "thread), print its period statistics, show the Devices tab");
+  shot_cmd->add_flag("--ct", shot.ct,
+                     "Scan the scene with the simulated CT ([devices.ct]) before the picture, "
+                     "register it over the markers and show the CT slice views");
 
   MeshOptions mesh;
   auto* mesh_cmd = cli.add_subcommand(
@@ -211,5 +218,5 @@ int main(int argc, char** argv) {
   if (*master_cmd) return cmd_master(master);
   if (*slave_cmd) return cmd_slave(slave);
   if (*replay_cmd) return cmd_replay(replay);
-  return cmd_gui(gui_scenario, gui_igtl);
+  return cmd_gui(gui_scenario, gui_igtl, gui_ct);
 }

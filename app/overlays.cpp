@@ -34,6 +34,17 @@ std::vector<render::Marker> session_markers(const Scenario& sc, const SessionSta
   return markers;
 }
 
+std::vector<render::Marker> obstacle_markers(const SessionStatus& status) {
+  std::vector<render::Marker> markers;
+  for (size_t i = 0; i < status.obstacles.size(); ++i) {
+    std::string label = "O";
+    label.append(std::to_string(i + 1));
+    markers.push_back({status.obstacles[i].centre.cast<float>(), kObstacleColor,
+                       static_cast<float>(status.obstacles[i].radius), label});
+  }
+  return markers;
+}
+
 std::vector<render::PathOverlay> session_paths(const Scenario& sc, const SessionStatus& status) {
   std::vector<render::PathOverlay> paths;
   const ProcedureParams& p = sc.procedure;

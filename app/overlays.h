@@ -16,11 +16,16 @@ inline const Eigen::Vector3f kPlannedColor{0.30f, 0.85f, 0.95f};    // dashed
 inline const Eigen::Vector3f kPredictedColor{0.78f, 0.50f, 1.00f};  // finely dashed
 inline const Eigen::Vector3f kTrailColor{1.00f, 0.55f, 0.15f};      // solid
 inline const Eigen::Vector3f kSuggestionColor{0.35f, 1.00f, 0.45f};  // arrows
+inline const Eigen::Vector3f kObstacleColor{0.30f, 0.50f, 1.00f};    // planning obstacles
 
 /// The fiducials as markers: E, every target (named as in the scenario), the tip history N1..Nk
 /// (status.tip_history), the current tip N and the needle base B.
 std::vector<render::Marker> session_markers(const Scenario& scenario, const SessionStatus& status,
                                             const sim::Snapshot& snapshot);
+
+/// The planning obstacles the assistant is given (status.obstacles) as spheres of their own
+/// radius, labelled O1, O2, ... (the 3D view; the slice views draw their sections).
+std::vector<render::Marker> obstacle_markers(const SessionStatus& status);
 
 /// The overlays as paths: the planned path (the assistant's plan when it has one, else from the
 /// entry point to the first target, or along the procedure's direction to its depth; dashed),

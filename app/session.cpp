@@ -231,6 +231,12 @@ void Session::set_target(const Eigen::Vector3d& target) {
   status_.target_depth = (target - p.entry_point).dot(p.direction.normalized());
 }
 
+void Session::add_obstacle(const guidance::ObstacleSphere& obstacle) {
+  if (added_obstacles_.size() < 64) added_obstacles_.push_back(obstacle);
+}
+
+void Session::clear_obstacles() { added_obstacles_.clear(); }
+
 void Session::set_pedal(bool pressed) {
   if (!rig_ || rig_->virtual_master() == nullptr) return;
   devices::MasterButtons b;
@@ -505,6 +511,8 @@ void Session::reset_with(std::unique_ptr<guidance::Assistant> assistant) {
   manual_base_ = sim_->state().needle_base;
   status_.tip_trail.clear();
   status_.tip_history.clear();
+  status_.em_tip_history.clear();
+  status_.em_tip.reset();
   status_.forces.clear();
   events_logged_ = 0;
   next_history_depth_ = 0.0;
@@ -563,6 +571,7 @@ guidance::Measurements Session::measurements(const std::optional<devices::EmSamp
   if (scenario_.moreira.obstacle) {
     m.obstacles.push_back({*scenario_.moreira.obstacle, scenario_.moreira.obstacle_radius});
   }
+  m.obstacles.insert(m.obstacles.end(), added_obstacles_.begin(), added_obstacles_.end());
   return m;
 }
 
@@ -576,7 +585,16 @@ void Session::publish() {
     dv.em_last_time = frame->time;
     dv.em_tip_status = devices::to_string(frame->tip_status);
     dv.em_references.clear();
-    for (const auto& r : frame->references) dv.em_references.push_back(devices::to_string(r.status));
+    dv.em_reference_poses.resize(frame->references.size(), Pose::Identity());
+    dv.em_reference_seen.resize(frame->references.size(), false);
+    for (size_t i = 0; i < frame->references.size(); ++i) {
+      const auto& r = frame->references[i];
+      dv.em_references.push_back(devices::to_string(r.status));
+      if (r.status == devices::ToolStatus::kOk) {
+        dv.em_reference_poses[i] = r.pose;
+        dv.em_reference_seen[i] = true;
+      }
+    }
     if (frame->tip_status == devices::ToolStatus::kOk) {
       em = frame->tip;
     } else {
@@ -615,6 +633,8 @@ void Session::publish() {
   status_.target_depth = (m.target - p.entry_point).dot(dir);
   status_.target = m.target;
   status_.target_moved = target_override_.has_value();
+  status_.obstacles = m.obstacles;
+  if (last_tip_) status_.em_tip = last_tip_->position;
   status_.last_step_seconds = snapshot_.step_seconds;
 
   // histories for the plots and overlays, thinned by halves when full
@@ -656,7 +676,10 @@ void Session::publish() {
     status_.log.push_back(line);
     if (e.kind == "puncture") mark = true;
   }
-  if (mark && status_.tip_history.size() < 64) status_.tip_history.push_back(tip);
+  if (mark && status_.tip_history.size() < 64) {
+    status_.tip_history.push_back(tip);
+    if (last_tip_) status_.em_tip_history.push_back(last_tip_->position);
+  }
 
   // the score, and the recording of this step
   const bool teleop = status_.mode == DriveMode::Teleop && rig_;

@@ -65,6 +65,9 @@ struct DevicesView {
   double em_last_time = -1.0;               // time of the newest frame [s]; < 0: none yet
   std::string em_tip_status = "none";       // status of the tip sensor in the newest frame
   std::vector<std::string> em_references;   // status of each 6-DOF reference in it
+  std::vector<Pose> em_reference_poses;     // their measured poses (tracker frame), the
+                                            // newest OK sample of each
+  std::vector<bool> em_reference_seen;      // whether each has had an OK sample yet
   double em_noise_rms = 0.0;                // configured tip noise, 3-D RMS [m]
   double ft_rate = 0.0;                     // force/torque sensor rate [Hz]
   uint64_t ft_samples = 0;                  // readings so far
@@ -92,6 +95,11 @@ struct SessionStatus {
   std::vector<Eigen::Vector3d> tip_trail;    // tip positions every ~0.5 mm of motion [m]
   std::vector<Eigen::Vector3d> tip_history;  // fiducials N_i: the tip at every 10 mm of
                                              // insertion depth and at every puncture [m]
+  std::vector<Eigen::Vector3d> em_tip_history;  // the EM tip sample the assistant had at each
+                                                // of those instants (measured N_i) [m]
+  std::optional<Eigen::Vector3d> em_tip;     // the newest EM tip sample (measured N) [m]
+  std::vector<guidance::ObstacleSphere> obstacles;  // the planning obstacles the assistant
+                                                    // is given (scenario and add_obstacle())
   std::vector<ForceSample> forces;           // every step, thinned to at most kMaxSamples
   TeleopView teleop;                         // the teleoperation (enabled: a [teleop] scenario)
   SessionScore score;                        // the training score so far (app/score.h)
@@ -144,6 +152,12 @@ class Session {
   /// OpenIGTLink (app/igtl_session.h); reset() keeps it. The score stays against the
   /// scenario's target.
   void set_target(const Eigen::Vector3d& target);
+  /// Adds a planning obstacle (e.g. picked on a CT slice) that the assistant gets in its
+  /// Measurements::obstacles from the next step on; reset() keeps it. The simulated tissue
+  /// has no run-time obstacle (its rigid obstacles are mesh layers built with the model).
+  void add_obstacle(const guidance::ObstacleSphere& obstacle);
+  /// Removes the obstacles added by add_obstacle() (the scenario's stays).
+  void clear_obstacles();
   /// Teleoperation with the virtual master: presses or releases its pedal (the clutch). In
   /// teleop mode jog() moves the virtual master's handle (by translation / motion scale).
   void set_pedal(bool pressed);
@@ -197,6 +211,7 @@ class Session {
                                                      // scenario's, or a suggested one accepted
   bool entry_accepted_ = false;
   std::optional<Eigen::Vector3d> target_override_;  // set_target()
+  std::vector<guidance::ObstacleSphere> added_obstacles_;  // add_obstacle()
   std::vector<std::string> warned_;  // assistant warnings already written to the log
   // the execution of one suggestion (assisted / autonomous), in this order: rotation, lateral
   // motion (a turn about `pivot` when set), insertion; then a pause of `settle_until`

@@ -37,6 +37,8 @@ void SimulationRunner::post_record(const std::string& path) { push(RecordStart{p
 void SimulationRunner::post_igtl(std::shared_ptr<IgtlServer> server) {
   push(IgtlAttach{std::move(server)});
 }
+void SimulationRunner::post_target(const Eigen::Vector3d& target) { push(TargetMove{target}); }
+void SimulationRunner::post_obstacle(const guidance::ObstacleSphere& obstacle) { push(obstacle); }
 void SimulationRunner::post_assistant(const std::string& method) { push(AssistantChange{method}); }
 
 void SimulationRunner::publish() {
@@ -94,6 +96,14 @@ void SimulationRunner::loop() {
         igtl_publisher_ = IgtlPublisher();
         continue;
       }
+      if (const TargetMove* t = std::get_if<TargetMove>(&q)) {
+        session_.set_target(t->target);
+        continue;
+      }
+      if (const auto* o = std::get_if<guidance::ObstacleSphere>(&q)) {
+        session_.add_obstacle(*o);
+        continue;
+      }
       if (const RecordStart* r = std::get_if<RecordStart>(&q)) {
         std::string error;
         if (!session_.start_recording(r->path, &error)) session_.log("error: " + error);
@@ -119,6 +129,7 @@ void SimulationRunner::loop() {
         case RunnerCommand::Assisted: session_.set_mode(DriveMode::Assisted); break;
         case RunnerCommand::Autonomous: session_.set_mode(DriveMode::Autonomous); break;
         case RunnerCommand::ApplySuggestion: session_.apply_suggestion(); break;
+        case RunnerCommand::ClearObstacles: session_.clear_obstacles(); break;
         case RunnerCommand::StopRecording: {
           std::string error;
           if (!session_.finish_recording(&error)) session_.log("error: " + error);

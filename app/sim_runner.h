@@ -38,6 +38,7 @@ enum class RunnerCommand {
   Assisted, Autonomous,  // drive modes with the assistant (issue 7)
   ApplySuggestion,       // assisted mode: execute the current suggestion once
   StopRecording,         // Session::finish_recording
+  ClearObstacles,        // Session::clear_obstacles (the obstacles picked on the slices)
 };
 
 /// A manual move of the needle base (Session::jog), applied between steps.
@@ -63,6 +64,10 @@ class SimulationRunner {
   void post(RunnerCommand c);
   /// Queues a manual move of the base (switches the session to manual mode).
   void post(const Jog& jog);
+  /// Queues moving the target (Session::set_target), e.g. picked on a slice view.
+  void post_target(const Eigen::Vector3d& target);
+  /// Queues adding a planning obstacle (Session::add_obstacle), e.g. picked on a slice view.
+  void post_obstacle(const guidance::ObstacleSphere& obstacle);
   /// Queues a change of the assistant (Session::set_assistant: the session restarts).
   void post_assistant(const std::string& method);
   /// Queues the start of a recording into `path` (Session::start_recording; a failure goes to
@@ -95,7 +100,11 @@ class SimulationRunner {
   struct IgtlAttach {
     std::shared_ptr<IgtlServer> server;
   };
-  using Queued = std::variant<RunnerCommand, Jog, AssistantChange, RecordStart, IgtlAttach>;
+  struct TargetMove {
+    Eigen::Vector3d target;
+  };
+  using Queued = std::variant<RunnerCommand, Jog, AssistantChange, RecordStart, IgtlAttach,
+                              TargetMove, guidance::ObstacleSphere>;
   void push(Queued q);
   std::deque<Queued> queue_;
   std::atomic<bool> stop_{false};

@@ -530,7 +530,89 @@ void devices_contents(const UiFrame& f) {
   }
 }
 
-void forces_panel(const UiFrame& f) {
+// The CT scans and the registration from them (issue 8), window/level, picking on slices.
+void imaging_contents(const UiFrame& f, PanelRequests& r) {
+  ImagingView& v = *f.imaging;
+  if (v.can_scan) {
+    const float bw = (ImGui::GetContentRegionAvail().x - ImGui::GetStyle().ItemSpacing.x) / 2.0f;
+    if (v.busy) ImGui::BeginDisabled();
+    if (ImGui::Button("scan pre-op", ImVec2(bw, 0.0f))) r.scan_preop = true;
+    ImGui::SameLine();
+    if (ImGui::Button("scan now", ImVec2(bw, 0.0f))) r.scan_now = true;
+    if (v.busy) ImGui::EndDisabled();
+    if (v.busy) {
+      char overlay[64];
+      std::snprintf(overlay, sizeof(overlay), "%s %.0f%%", v.stage.c_str(), 100.0 * v.progress);
+      ImGui::ProgressBar(static_cast<float>(v.progress), ImVec2(-60.0f, 0.0f), overlay);
+      ImGui::SameLine();
+      if (ImGui::SmallButton("cancel")) r.cancel_scan = true;
+    }
+  }
+  const CtImage* im = v.image.get();
+  if (!im) {
+    ImGui::TextDisabled("no CT yet: the slices show the FE section");
+  } else {
+    if (ImGui::BeginTable("ct", 2, ImGuiTableFlags_SizingFixedFit)) {
+      ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 110.0f);
+      ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
+      row("scan", "%s", im->label.c_str());
+      if (im->volume) {
+        const devices::CtVolume& vol = *im->volume;
+        row("  voxels", "%d x %d x %d, %.2f mm", vol.dims.x(), vol.dims.y(), vol.dims.z(),
+            units::to_mm(vol.spacing.x()));
+      }
+      row("  took", "%.1f s", im->seconds);
+      row("markers", "%d of %d", im->markers_found, im->markers_expected);
+      if (im->registered) {
+        row("ICP RMS (12)", "%.3f mm, %d it.", units::to_mm(im->icp_rms), im->icp_iterations);
+      }
+      ImGui::EndTable();
+    }
+    if (!im->error.empty()) {
+      ImGui::PushStyleColor(ImGuiCol_Text, ImVec4(1.0f, 0.75f, 0.3f, 1.0f));
+      ImGui::TextWrapped("%s", im->error.c_str());
+      ImGui::PopStyleColor();
+    }
+  }
+  ImGui::Separator();
+  ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 100.0f);
+  float level = static_cast<float>(v.level), window = static_cast<float>(v.window);
+  if (ImGui::SliderFloat("level HU", &level, -1000.0f, 3000.0f, "%.0f")) v.level = level;
+  if (ImGui::SliderFloat("window HU", &window, 10.0f, 4000.0f, "%.0f", ImGuiSliderFlags_Logarithmic)) {
+    v.window = window;
+  }
+  ImGui::PopItemWidth();
+  if (ImGui::SmallButton("soft tissue")) {
+    v.level = 40.0;
+    v.window = 400.0;
+  }
+  ImGui::SameLine();
+  if (ImGui::SmallButton("bone")) {
+    v.level = 500.0;
+    v.window = 2000.0;
+  }
+  ImGui::SameLine();
+  ImGui::Checkbox("truth (debug)", &v.show_truth);
+  int pick = static_cast<int>(v.pick);
+  ImGui::TextUnformatted("click");
+  ImGui::SameLine();
+  ImGui::RadioButton("off", &pick, 0);
+  ImGui::SameLine();
+  ImGui::RadioButton("target", &pick, 1);
+  ImGui::SameLine();
+  ImGui::RadioButton("obstacle", &pick, 2);
+  v.pick = static_cast<PickMode>(pick);
+  float radius = static_cast<float>(units::to_mm(v.obstacle_radius));
+  ImGui::PushItemWidth(ImGui::GetContentRegionAvail().x - 130.0f);
+  if (ImGui::SliderFloat("radius mm", &radius, 0.5f, 15.0f, "%.1f")) v.obstacle_radius = radius * units::kMm;
+  ImGui::PopItemWidth();
+  ImGui::SameLine();
+  if (ImGui::SmallButton("clear")) r.clear_obstacles = true;
+  ImGui::TextDisabled("on a slice: Ctrl+click sets the target,");
+  ImGui::TextDisabled("Shift+click adds an obstacle");
+}
+
+void forces_panel(const UiFrame& f, PanelRequests& r) {
   if (!ImGui::Begin("Forces")) {
     ImGui::End();
     return;
@@ -545,6 +627,12 @@ void forces_panel(const UiFrame& f) {
       devices_contents(f);
       ImGui::EndTabItem();
     }
+    if (f.imaging &&
+        ImGui::BeginTabItem("Imaging", nullptr,
+                            f.imaging_tab ? ImGuiTabItemFlags_SetSelected : ImGuiTabItemFlags_None)) {
+      imaging_contents(f, r);
+      ImGui::EndTabItem();
+    }
     ImGui::EndTabBar();
   }
   ImGui::End();
@@ -555,9 +643,10 @@ void forces_panel(const UiFrame& f) {
 // Below this size (a minimised or tiny window) the panels are not drawn [px].
 constexpr float kMinDisplay = 120.0f;
 
-void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayout& layout) {
+PanelRequests draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayout& layout) {
+  PanelRequests requests;
   const ImVec2 display = ImGui::GetIO().DisplaySize;
-  if (display.x < kMinDisplay || display.y < kMinDisplay) return;
+  if (display.x < kMinDisplay || display.y < kMinDisplay) return requests;
   const UiLayout l = compute_layout(display.x, display.y);
   const sim::Snapshot& s = *f.snapshot;
   PanelLayout now;
@@ -568,6 +657,8 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   const auto& as = f.status->assistance;
   now.assisting = (as.valid && (as.stale || !as.suggestion.text.empty())) ||
                   f.status->mode == DriveMode::Autonomous || f.status->mode == DriveMode::Assisted;
+  const bool ct = f.imaging && f.imaging->has_ct();
+  now.ct_views = ct;
   now.display_width = display.x;
   now.display_height = display.y;
   const ImGuiCond cond = now == layout ? ImGuiCond_FirstUseEver : ImGuiCond_Always;
@@ -597,24 +688,61 @@ void draw_panels(const UiFrame& f, const render::DrawOptions& options, PanelLayo
   const float controls = panel_height(kControlsLines + (f.igtl ? 2.0f : 0.0f));
   const float fy = l.right_min.y + controls + l.gap;
   place(l.right_min.x, fy, l.column, std::max(panel_height(6.0f), l.right_max.y - fy), cond);
-  forces_panel(f);
+  forces_panel(f, requests);
 
   // bottom strip: the slice views through the target (or the entry point's axis)
   Eigen::Vector3d centre = s.needle_tip;
   if (f.scenario) {
-    centre = f.scenario->targets.empty() ? f.scenario->procedure.entry_point
-                                         : f.scenario->targets.front().position;
+    centre = f.status->target_moved       ? f.status->target
+             : f.scenario->targets.empty() ? f.scenario->procedure.entry_point
+                                           : f.scenario->targets.front().position;
   }
+  // without CT the simulation's fiducials; with it what the devices measured (slice_view.h)
   const std::vector<render::Marker> markers =
-      f.scenario ? session_markers(*f.scenario, *f.status, s) : std::vector<render::Marker>{};
+      !f.scenario ? std::vector<render::Marker>{}
+      : ct        ? measured_markers(*f.scenario, *f.status, s)
+                  : session_markers(*f.scenario, *f.status, s);
   const std::vector<render::PathOverlay> paths =
       f.scenario ? session_paths(*f.scenario, *f.status) : std::vector<render::PathOverlay>{};
-  const float sw = 0.5f * (l.strip_max.x - l.strip_min.x - l.gap);
+  const int views = ct ? 3 : 2;
+  const float sw = (l.strip_max.x - l.strip_min.x - static_cast<float>(views - 1) * l.gap) / views;
   const float sh = l.strip_max.y - l.strip_min.y;
+  char axis[48];
+  auto take = [&](std::optional<SlicePick> pick) {
+    if (!pick) return;
+    if (pick->mode == PickMode::Target) requests.target = pick->point;
+    if (pick->mode == PickMode::Obstacle) {
+      requests.obstacle = guidance::ObstacleSphere{pick->point, f.imaging ? f.imaging->obstacle_radius : 3e-3};
+    }
+  };
   place(l.strip_min.x, l.strip_min.y, sw, sh, cond);
-  draw_slice_view("Axial", f, options, 1, centre, markers, paths);
+  std::snprintf(axis, sizeof(axis), "y = %.1f mm", units::to_mm(centre.y()));
+  take(draw_slice_view("Axial", axis, f, options, axis_plane(1, centre), 0, markers, paths));
   place(l.strip_min.x + sw + l.gap, l.strip_min.y, sw, sh, cond);
-  draw_slice_view("Sagittal", f, options, 0, centre, markers, paths);
+  std::snprintf(axis, sizeof(axis), "x = %.1f mm", units::to_mm(centre.x()));
+  take(draw_slice_view("Sagittal", axis, f, options, axis_plane(0, centre), 1, markers, paths));
+  if (ct && f.scenario) {
+    // the plane of the insertion axis and the measured needle (entry to the EM tip)
+    const ProcedureParams& p = f.scenario->procedure;
+    const SlicePlane plane =
+        needle_plane(p.entry_point, p.direction, f.status->em_tip, s.needle_base.linear().col(0));
+    const double azimuth = units::to_deg(std::atan2(plane.right.y(), plane.right.x()));
+    std::snprintf(axis, sizeof(axis), "%.0f deg", azimuth);
+    place(l.strip_min.x + 2.0f * (sw + l.gap), l.strip_min.y, sw, sh, cond);
+    take(draw_slice_view("Needle", axis, f, options, plane, 2, markers, paths));
+  }
+  return requests;
+}
+
+void slice_content_rects(const UiLayout& l, int views, float font_size, ImVec2* min, ImVec2* max) {
+  const ImGuiStyle style;  // the defaults (the app changes roundings only)
+  const float sw = (l.strip_max.x - l.strip_min.x - static_cast<float>(views - 1) * l.gap) / views;
+  const float title = font_size + 2.0f * style.FramePadding.y;
+  for (int v = 0; v < views; ++v) {
+    const float x = l.strip_min.x + static_cast<float>(v) * (sw + l.gap);
+    min[v] = ImVec2(x + style.WindowPadding.x, l.strip_min.y + title + style.WindowPadding.y);
+    max[v] = ImVec2(x + sw - style.WindowPadding.x, l.strip_max.y - style.WindowPadding.y);
+  }
 }
 
 ControlRequests draw_controls(const UiFrame& f, render::DrawOptions& options) {

@@ -9,9 +9,12 @@
 #include <imgui.h>
 
 #include <cstddef>
+#include <functional>
+#include <memory>
 #include <optional>
 #include <vector>
 
+#include "app/ct_imaging.h"
 #include "app/overlays.h"
 #include "app/scenario.h"
 #include "app/session.h"
@@ -53,6 +56,40 @@ struct IgtlView {
   std::string error;            // why it could not start
 };
 
+/// What a click on a slice view does (the Imaging tab's toggle; Ctrl+click sets the target
+/// and Shift+click adds an obstacle whatever the toggle says).
+enum class PickMode { Off, Target, Obstacle };
+
+/// One slice picture as last uploaded (the CT is resampled only when one of these changes).
+struct SliceCache {
+  const CtImage* image = nullptr;
+  SlicePlane plane;
+  double x0 = 0, x1 = 0, y0 = 0, y1 = 0, level = 0, window = 0;
+  int width = 0, height = 0;
+  ImTextureID texture = nullptr;
+};
+
+/// CT in the panels (app/ct_imaging.h): the scan job as the frame loop sees it, the newest
+/// scan, and the settings the Imaging tab edits in place.
+struct ImagingView {
+  bool busy = false;                       // a scan is running
+  double progress = 0.0;                   // its fraction done
+  std::string stage;                       // and stage
+  std::shared_ptr<const CtImage> image;    // the newest finished scan (null: none)
+  bool can_scan = true;                    // the scan buttons are offered (the window)
+  double level = 40.0, window = 400.0;     // window/level [HU]: soft tissue by default
+  PickMode pick = PickMode::Off;
+  double obstacle_radius = 3e-3;           // of an obstacle added by a click [m]
+  bool show_truth = false;                 // debug: the true tip and needle on the CT slices
+  /// Uploads a grey picture (row 0 at the top) into texture `slot` and returns its id; empty
+  /// without GL (the CT slices are then not drawn).
+  std::function<ImTextureID(int slot, int width, int height, const std::vector<uint8_t>& grey)>
+      upload;
+  SliceCache cache[3];
+  /// A CT image with a registration to draw the slices from (else: layers and stress).
+  bool has_ct() const { return image && image->volume && image->registered; }
+};
+
 /// What the panels show this frame.
 struct UiFrame {
   const SessionStatus* status = nullptr;
@@ -62,6 +99,8 @@ struct UiFrame {
   double real_time_factor = 0.0;    // simulated seconds per wall second (0: unknown)
   const IgtlView* igtl = nullptr;   // the OpenIGTLink row of Controls (absent: not shown)
   bool devices_tab = false;         // open the Forces panel on its Devices tab (screenshots)
+  ImagingView* imaging = nullptr;   // CT: the Imaging tab and CT slice views (absent: none)
+  bool imaging_tab = false;         // open the Forces panel on its Imaging tab (screenshots)
 };
 
 /// What the column was last laid out for; panels are placed again (overriding where the user
@@ -72,15 +111,33 @@ struct PanelLayout {
   size_t warnings = 0;           // warning lines of the Procedure panel
   bool teleop = false;           // the Procedure panel has its teleoperation and score part
   bool assisting = false;        // the Procedure panel shows a suggestion or the robot's state
+  bool ct_views = false;         // three slice views (CT) instead of two
   float display_width = -1.0f;   // [px]
   float display_height = -1.0f;  // [px]
   bool operator==(const PanelLayout&) const = default;
 };
 
-/// Draws Procedure, Timing, Scene, Log (left), Forces (right, under Controls) and the Axial and
-/// Sagittal slice views (bottom strip); `layout` remembers what they were laid out for (keep
-/// one per ImGui context).
-void draw_panels(const UiFrame& frame, const render::DrawOptions& options, PanelLayout& layout);
+/// What the user asked for in the panels (the Imaging tab, clicks on the slice views).
+struct PanelRequests {
+  std::optional<Eigen::Vector3d> target;              // a click set the target [m]
+  std::optional<guidance::ObstacleSphere> obstacle;   // a click added an obstacle
+  bool scan_preop = false;      // "scan pre-op" (the session's t = 0 state)
+  bool scan_now = false;        // "scan now"
+  bool cancel_scan = false;
+  bool clear_obstacles = false;
+};
+
+/// Draws Procedure, Timing, Scene, Log (left), Forces (right, under Controls, with the Devices
+/// and Imaging tabs) and the slice views (bottom strip: Axial and Sagittal, and Along needle
+/// when a registered CT exists); `layout` remembers what they were laid out for (keep one per
+/// ImGui context).
+PanelRequests draw_panels(const UiFrame& frame, const render::DrawOptions& options,
+                          PanelLayout& layout);
+
+/// The content rectangles of the slice views (`views` 2 or 3) as draw_panels places them for
+/// a layout, with ImGui's default style and a font of `font_size` px (for tests).
+void slice_content_rects(const UiLayout& layout, int views, float font_size, ImVec2* min,
+                         ImVec2* max);
 
 /// What the user asked for in the Controls panel this frame.
 struct ControlRequests {

@@ -69,7 +69,14 @@
   X(PFNGLGENRENDERBUFFERSPROC, GenRenderbuffers)                \
   X(PFNGLBINDRENDERBUFFERPROC, BindRenderbuffer)                \
   X(PFNGLDELETERENDERBUFFERSPROC, DeleteRenderbuffers)          \
-  X(PFNGLRENDERBUFFERSTORAGEMULTISAMPLEPROC, RenderbufferStorageMultisample)
+  X(PFNGLRENDERBUFFERSTORAGEMULTISAMPLEPROC, RenderbufferStorageMultisample) \
+  /* textures (the CT slices drawn through ImGui's image API) */ \
+  X(PFNGLGENTEXTURESPROC, GenTextures)                          \
+  X(PFNGLBINDTEXTUREPROC, BindTexture)                          \
+  X(PFNGLDELETETEXTURESPROC, DeleteTextures)                    \
+  X(PFNGLTEXIMAGE2DPROC, TexImage2D)                            \
+  X(PFNGLTEXPARAMETERIPROC, TexParameteri)                      \
+  X(PFNGLPIXELSTOREIPROC, PixelStorei)
 
 namespace acus::render::gl {
 

@@ -36,6 +36,7 @@ acus_test(imaging_tests  # issue 8: simulated CT, export, segmentation and regis
   SOURCES devices/ct_scanner_test.cpp devices/ct_export_test.cpp
           guidance/ct_registration_test.cpp guidance/ct_needle_test.cpp app/ct_command_test.cpp
           devices/ultrasound_test.cpp guidance/us_tip_detection_test.cpp app/us_command_test.cpp
+          app/ct_imaging_test.cpp
   LIBS acus_app_core acus::gdcm)
 add_dependencies(imaging_tests acus)
 acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)

@@ -21,9 +21,11 @@
 #include <string>
 #include <vector>
 
+#include "app/ct_imaging.h"
 #include "app/overlays.h"
 #include "app/scenario.h"
 #include "app/session.h"
+#include "app/slice_view.h"
 #include "app/ui.h"
 #include "render/colormap.h"
 #include "render/renderer.h"
@@ -98,12 +100,13 @@ float mean_stress_t(const cv::Mat& image, const Eigen::Vector2f& p, int r) {
   return 2 * n >= total ? static_cast<float>(sum / n) : -1.0f;
 }
 
-/// Runs `acus screenshot` and reads the PNG; empty on failure.
-cv::Mat screenshot(const std::string& scenario, double seconds, const fs::path& out) {
+/// Runs `acus screenshot` (with `extra` arguments) and reads the PNG; empty on failure.
+cv::Mat screenshot(const std::string& scenario, double seconds, const fs::path& out,
+                   const std::string& extra = "") {
   const std::string cmd = std::string("'") + ACUS_BINARY + "' screenshot '" + scenario +
                           "' --out '" + out.string() + "' --width " + std::to_string(kWidth) +
                           " --height " + std::to_string(kHeight) + " --seconds " +
-                          std::to_string(seconds) + " >/dev/null";
+                          std::to_string(seconds) + " " + extra + " >/dev/null 2>&1";
   const int status = std::system(cmd.c_str());
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) return {};
   return cv::imread(out.string(), cv::IMREAD_COLOR);
@@ -390,6 +393,128 @@ TEST(ScreenshotArrows, SuggestionArrowsAreDrawnWhereTheyProject) {
   const Rect off{static_cast<int>(q.x()) - 3, static_cast<int>(q.y()) - 3,
                  static_cast<int>(q.x()) + 4, static_cast<int>(q.y()) + 4};
   EXPECT_LT(fraction(image, off, green), 0.02);
+}
+
+// CT on the slice views (issue 8 item 5): `acus screenshot default.toml --seconds 4 --ct` scans
+// the scene (the needle 10 mm deep), registers it and draws three CT slice views. The test
+// rebuilds each view's picture geometry from the layout (ImGui's default style, 13 px font),
+// the rest box and the planes the app uses (the session run here to the same time: the EM
+// tip is deterministic), and checks grey tissue and black air (soft-tissue window: 40 HU is
+// mid-grey), the steel needle bright where it lies on the along-needle slice and not beside
+// it, and the target marker at T; then the whole picture against a reference.
+class ScreenshotCt : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    scenario_ = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/default.toml";
+    path_ = fs::temp_directory_path() / ("acus_screenshot_ct_" + std::to_string(::getpid()) + ".png");
+    image_ = screenshot(scenario_, 4.0, path_, "--ct");
+  }
+  static void TearDownTestSuite() {
+    std::error_code ignored;
+    fs::remove(path_, ignored);
+  }
+  static inline fs::path path_;
+  static inline std::string scenario_;
+  static inline cv::Mat image_;
+};
+
+TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetWhereTheyProject) {
+  ASSERT_FALSE(image_.empty()) << "acus screenshot --ct failed for " << scenario_;
+  const app::ScenarioLoad load = app::load_scenario(scenario_);
+  ASSERT_TRUE(load.ok()) << load.error;
+  const app::Scenario& sc = *load.scenario;
+  std::string error;
+  auto session = app::Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  session->run_until(4.0);
+  const sim::Snapshot& s = session->snapshot();
+  ASSERT_TRUE(session->status().em_tip);
+
+  const app::UiLayout l = app::compute_layout(kWidth, kHeight);
+  ImVec2 cmin[3], cmax[3];
+  app::slice_content_rects(l, 3, 13.0f, cmin, cmax);
+  const Eigen::Vector3d target = sc.targets.front().position;
+  const app::SlicePlane planes[3] = {
+      app::axis_plane(1, target), app::axis_plane(0, target),
+      app::needle_plane(sc.procedure.entry_point, sc.procedure.direction, session->status().em_tip,
+                        s.needle_base.linear().col(0))};
+  app::SliceGeometry g[3];
+  for (int v = 0; v < 3; ++v) {
+    g[v] = app::slice_geometry(cmin[v], cmax[v], 17.0f, s.box_min, s.box_max, planes[v]);
+    ASSERT_TRUE(g[v].ok);
+  }
+  // a (2r+1)^2 window at plane point (x, depth below the rest surface) of view v
+  auto window = [&](int v, double x, double depth, int r) {
+    const ImVec2 p = g[v].to_px(Eigen::Vector2d(x, g[v].top - depth));
+    return Rect{static_cast<int>(p.x) - r, static_cast<int>(p.y) - r, static_cast<int>(p.x) + r + 1,
+                static_cast<int>(p.y) + r + 1};
+  };
+  auto grey_tissue = [](const Eigen::Vector3f& c) {
+    return c.maxCoeff() - c.minCoeff() < 0.02f && c.x() > 0.3f && c.x() < 0.7f;
+  };
+  auto black = [](const Eigen::Vector3f& c) { return c.maxCoeff() < 0.12f; };
+  auto white = [](const Eigen::Vector3f& c) { return c.minCoeff() > 0.8f && c.maxCoeff() - c.minCoeff() < 0.05f; };
+  for (int v = 0; v < 3; ++v) {
+    SCOPED_TRACE("view " + std::to_string(v));
+    // tissue 15 mm beside the axis, 30 mm deep: the CT's mid-grey, not the stress colours
+    const Rect tissue = window(v, 0.015, 0.030, 6);
+    EXPECT_GT(fraction(image_, tissue, grey_tissue), 0.9);
+    EXPECT_LT(fraction(image_, tissue, is_viridis), 0.05);
+    // air 8 mm above the surface: black (negative control for the grey)
+    const Rect air = window(v, 0.015, -0.008, 4);
+    EXPECT_GT(fraction(image_, air, black), 0.9);
+    EXPECT_LT(fraction(image_, air, grey_tissue), 0.05);
+  }
+  {
+    SCOPED_TRACE("the needle bright on the along-needle slice, 5 mm deep and 6 mm above");
+    for (double depth : {0.005, -0.006}) {
+      const Rect on = window(2, 0.0, depth, 3);
+      EXPECT_GE(fraction(image_, on, white) * on.area(), 4.0) << "depth " << depth;
+      for (double beside : {-0.008, 0.008}) {
+        const Rect off = window(2, beside, depth, 3);
+        EXPECT_EQ(fraction(image_, off, white), 0.0) << "beside " << beside << ", depth " << depth;
+      }
+    }
+  }
+  {
+    SCOPED_TRACE("the target marker where T projects (axial and along the needle)");
+    auto magenta = [](const Eigen::Vector3f& c) { return c.x() > c.y() + 0.3f && c.z() > c.y() + 0.2f; };
+    for (int v : {0, 2}) {
+      const Eigen::Vector2d q = planes[v].to_plane(target);
+      const ImVec2 p = g[v].to_px(q);
+      const Rect at{static_cast<int>(p.x) - 2, static_cast<int>(p.y) - 2, static_cast<int>(p.x) + 3,
+                    static_cast<int>(p.y) + 3};
+      EXPECT_GT(fraction(image_, at, magenta), 0.5) << "view " << v;
+      const ImVec2 b = g[v].to_px(q - Eigen::Vector2d(0.0, 0.008));
+      const Rect below{static_cast<int>(b.x) - 2, static_cast<int>(b.y) - 2, static_cast<int>(b.x) + 3,
+                       static_cast<int>(b.y) + 3};
+      EXPECT_LT(fraction(image_, below, magenta), 0.1) << "view " << v;
+    }
+  }
+}
+
+TEST_F(ScreenshotCt, MatchesTheReferenceImage) {
+  ASSERT_FALSE(image_.empty()) << "acus screenshot --ct failed for " << scenario_;
+  const std::string ref_path = std::string(ACUS_SOURCE_DIR) + "/tests/app/data/default-ct-4s.png";
+  const cv::Mat ref = cv::imread(ref_path, cv::IMREAD_COLOR);
+  ASSERT_FALSE(ref.empty()) << "no reference image " << ref_path;
+  ASSERT_EQ(ref.size(), image_.size());
+  int off = 0;
+  for (int y = 0; y < ref.rows; ++y) {
+    for (int x = 0; x < ref.cols; ++x) {
+      const cv::Vec3b a = ref.at<cv::Vec3b>(y, x), b = image_.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) {
+        if (std::abs(static_cast<int>(a[c]) - static_cast<int>(b[c])) > 16) {
+          ++off;
+          break;
+        }
+      }
+    }
+  }
+  const double share = static_cast<double>(off) / (ref.rows * ref.cols);
+  std::printf("%d pixels (%.3f%%) differ from the reference by more than 16/255\n", off, 100.0 * share);
+  EXPECT_LE(share, 0.01) << off << " pixels differ from " << ref_path
+                         << " (regenerate it as tests/app/data/README.md says if the change is intended)";
 }
 
 }  // namespace

@@ -155,5 +155,36 @@ TEST(SimulationRunner, RecordsATeleoperatedSessionBetweenStartAndStop) {
   }));
 }
 
+// Picking on the slice views (issue 8 item 3): a target and obstacles posted from the UI
+// reach the session between steps, so the assistant's measurements and the panels follow; the
+// obstacles survive a reset, "clear" removes them.
+TEST(SimulationRunner, PickedTargetAndObstaclesReachTheSession) {
+  auto session = small_session();
+  SimulationRunner runner(*session, false, Pacing::AsFastAsPossible);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.publications >= 1; }));
+  EXPECT_TRUE(runner.latest().status.obstacles.empty());
+  const Eigen::Vector3d target(0.003, -0.002, -0.012);
+  runner.post_target(target);
+  runner.post_obstacle({Eigen::Vector3d(0.001, 0.0, -0.006), 0.002});
+  runner.post(RunnerCommand::Step);
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.snapshot.step == 2; }));
+  const SessionStatus& st = runner.latest().status;
+  EXPECT_TRUE(st.target_moved);
+  EXPECT_NEAR((st.target - target).norm(), 0.0, 1e-12);
+  // the target depth along the procedure's axis (straight down from z = 0): 12 mm
+  EXPECT_NEAR(st.target_depth, 0.012, 1e-9);
+  ASSERT_EQ(st.obstacles.size(), 1u);
+  EXPECT_NEAR(st.obstacles[0].radius, 0.002, 1e-12);
+  runner.post(RunnerCommand::Reset);
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.snapshot.step == 1; }));
+  EXPECT_EQ(runner.latest().status.obstacles.size(), 1u);
+  runner.post(RunnerCommand::ClearObstacles);
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(wait_for(runner, [](const Published& p) { return p.snapshot.step == 2; }));
+  EXPECT_TRUE(runner.latest().status.obstacles.empty());
+}
+
 }  // namespace
 }  // namespace acus::app
