@@ -21,6 +21,15 @@ struct Cancelled {};
 
 }  // namespace
 
+std::vector<Pose> measured_references(const DevicesView& d) {
+  std::vector<Pose> refs;
+  for (size_t i = 0; i < d.em_reference_poses.size() && i < d.em_reference_seen.size(); ++i) {
+    if (!d.em_reference_seen[i]) break;
+    refs.push_back(d.em_reference_poses[i]);
+  }
+  return refs;
+}
+
 CtImage scan_and_register(const sim::Snapshot& scene, const Scenario& scenario,
                           const std::vector<Pose>& references, const std::string& label,
                           const devices::CtProgress& progress) {

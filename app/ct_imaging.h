@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "app/scenario.h"
+#include "app/session.h"
 #include "devices/ct_scanner.h"
 #include "sim/core/pose.h"
 #include "sim/snapshot.h"
@@ -53,6 +54,10 @@ struct CtImage {
 CtImage scan_and_register(const sim::Snapshot& scene, const Scenario& scenario,
                           const std::vector<Pose>& references, const std::string& label,
                           const devices::CtProgress& progress = {});
+
+/// The EM reference poses measured so far (tracker frame), in order, up to the first never
+/// measured: what scan_and_register() registers against.
+std::vector<Pose> measured_references(const DevicesView& devices);
 
 /// Runs scan_and_register() on a worker thread; the UI polls it. A new scan replaces the
 /// old one when it finishes; a scan running when the object is destroyed is cancelled.

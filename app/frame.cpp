@@ -170,19 +170,6 @@ void draw_frame(render::Renderer& renderer, const sim::Snapshot& snapshot, const
   imgui_gl3_render(ImGui::GetDrawData());
 }
 
-}  // namespace
-
-std::vector<Pose> measured_references(const DevicesView& d) {
-  std::vector<Pose> refs;
-  for (size_t i = 0; i < d.em_reference_poses.size() && i < d.em_reference_seen.size(); ++i) {
-    if (!d.em_reference_seen[i]) break;
-    refs.push_back(d.em_reference_poses[i]);
-  }
-  return refs;
-}
-
-namespace {
-
 UiFrame frame_of(const Session& session) {
   UiFrame f;
   f.status = &session.status();

@@ -13,10 +13,6 @@
 
 namespace acus::app {
 
-/// The EM reference poses measured so far, in order, up to the first never measured (for the
-/// CT registration, app/ct_imaging.h).
-std::vector<Pose> measured_references(const DevicesView& devices);
-
 /// Draws one frame of the whole UI (3D view, panels, slice views) offscreen at width x height
 /// pixels and writes it to `png_path`; returns 0, or 1 with `error` set (no OSMesa context,
 /// missing GL functions, unwritable file). `options` and `camera` override the standard view

@@ -555,13 +555,12 @@ void imaging_contents(const UiFrame& f, PanelRequests& r) {
     if (ImGui::BeginTable("ct", 2, ImGuiTableFlags_SizingFixedFit)) {
       ImGui::TableSetupColumn("what", ImGuiTableColumnFlags_WidthFixed, 110.0f);
       ImGui::TableSetupColumn("value", ImGuiTableColumnFlags_WidthStretch);
-      row("scan", "%s", im->label.c_str());
+      row("scan", "%s (%.1f s)", im->label.c_str(), im->seconds);
       if (im->volume) {
         const devices::CtVolume& vol = *im->volume;
-        row("  voxels", "%d x %d x %d, %.2f mm", vol.dims.x(), vol.dims.y(), vol.dims.z(),
+        row("  voxels", "%dx%dx%d, %.2f mm", vol.dims.x(), vol.dims.y(), vol.dims.z(),
             units::to_mm(vol.spacing.x()));
       }
-      row("  took", "%.1f s", im->seconds);
       row("markers", "%d of %d", im->markers_found, im->markers_expected);
       if (im->registered) {
         row("ICP RMS (12)", "%.3f mm, %d it.", units::to_mm(im->icp_rms), im->icp_iterations);
@@ -608,8 +607,7 @@ void imaging_contents(const UiFrame& f, PanelRequests& r) {
   ImGui::PopItemWidth();
   ImGui::SameLine();
   if (ImGui::SmallButton("clear")) r.clear_obstacles = true;
-  ImGui::TextDisabled("on a slice: Ctrl+click sets the target,");
-  ImGui::TextDisabled("Shift+click adds an obstacle");
+  ImGui::TextDisabled("Ctrl/Shift+click: target/obstacle");
 }
 
 void forces_panel(const UiFrame& f, PanelRequests& r) {

@@ -11,7 +11,6 @@
 #include <random>
 #include <thread>
 
-#include "app/frame.h"
 #include "app/scenario.h"
 #include "app/session.h"
 
@@ -27,7 +26,7 @@ devices::CtVolume linear_volume(const Eigen::Vector3d& gradient, double offset) 
   for (int k = 0; k < v.dims.z(); ++k) {
     for (int j = 0; j < v.dims.y(); ++j) {
       for (int i = 0; i < v.dims.x(); ++i) {
-        v.hu[v.index(i, j, k)] = static_cast<int16_t>(std::lround(offset + gradient.dot(v.centre(i, j, k))));
+        v.hu[v.index(i, j, k)] = static_cast<int16_t>(std::lround(offset + gradient.dot(v.centre(i, j, k) - v.origin)));
       }
     }
   }
@@ -35,7 +34,7 @@ devices::CtVolume linear_volume(const Eigen::Vector3d& gradient, double offset) 
 }
 
 TEST(CtImaging, TrilinearSamplingReproducesALinearField) {
-  // integer HU at the voxel centres: a gradient of whole HU per voxel step
+  // whole HU per voxel step (2, -3, 5), so the stored int16 values are exact
   const Eigen::Vector3d gradient(2.0 / 0.5e-3, -3.0 / 0.7e-3, 5.0 / 1.0e-3);  // [HU/m]
   const devices::CtVolume v = linear_volume(gradient, 100.0);
   std::mt19937 rng(3);
@@ -45,7 +44,7 @@ TEST(CtImaging, TrilinearSamplingReproducesALinearField) {
     for (int d = 0; d < 3; ++d) {
       p[d] = std::uniform_real_distribution<double>(lo[d], hi[d] - 1e-9)(rng);
     }
-    EXPECT_NEAR(sample_hu(v, p, -1000.0), 100.0 + gradient.dot(p), 1e-6) << p.transpose();
+    EXPECT_NEAR(sample_hu(v, p, -1000.0), 100.0 + gradient.dot(p - v.origin), 1e-6) << p.transpose();
   }
   // outside the grid: the given value
   EXPECT_EQ(sample_hu(v, lo - Eigen::Vector3d(1e-4, 0, 0), -777.0), -777.0);
@@ -133,7 +132,7 @@ TEST(CtImaging, RegistrationChainAgreesWithTheScannerPose) {
   // the estimated tracker -> CT map against the true one (the scanner's pose) over the
   // tissue: within a millimetre (reference noise 0.3 mm RMS, segmentation at 0.6 mm voxels)
   const Pose truth = s.scenario.ct.frame.inverse();
-  for (const Eigen::Vector3d p : {Eigen::Vector3d(0, 0, -0.04), Eigen::Vector3d(0.03, 0.03, 0),
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(0, 0, -0.04), Eigen::Vector3d(0.03, 0.03, 0),
                                   Eigen::Vector3d(-0.03, 0.02, -0.05)}) {
     EXPECT_LT((im.T_c_tracker * p - truth * p).norm(), 1e-3) << p.transpose();
   }

@@ -395,19 +395,21 @@ TEST(ScreenshotArrows, SuggestionArrowsAreDrawnWhereTheyProject) {
   EXPECT_LT(fraction(image, off, green), 0.02);
 }
 
-// CT on the slice views (issue 8 item 5): `acus screenshot default.toml --seconds 4 --ct` scans
-// the scene (the needle 10 mm deep), registers it and draws three CT slice views. The test
+// CT on the slice views (issue 8 item 5): `acus screenshot tests/app/data/ct-screenshot.toml
+// --seconds 1 --ct` (the default scenario inserting at 15 mm/s) scans the scene (the needle
+// 10 mm deep), registers it and draws three CT slice views. The test
 // rebuilds each view's picture geometry from the layout (ImGui's default style, 13 px font),
 // the rest box and the planes the app uses (the session run here to the same time: the EM
 // tip is deterministic), and checks grey tissue and black air (soft-tissue window: 40 HU is
 // mid-grey), the steel needle bright where it lies on the along-needle slice and not beside
-// it, and the target marker at T; then the whole picture against a reference.
+// it, and the target marker at T; then the whole picture against a reference. One test for
+// both: the scan and the two runs of the session are the cost.
 class ScreenshotCt : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    scenario_ = std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/default.toml";
+    scenario_ = std::string(ACUS_SOURCE_DIR) + "/tests/app/data/ct-screenshot.toml";
     path_ = fs::temp_directory_path() / ("acus_screenshot_ct_" + std::to_string(::getpid()) + ".png");
-    image_ = screenshot(scenario_, 4.0, path_, "--ct");
+    image_ = screenshot(scenario_, 1.0, path_, "--ct");
   }
   static void TearDownTestSuite() {
     std::error_code ignored;
@@ -418,7 +420,7 @@ class ScreenshotCt : public ::testing::Test {
   static inline cv::Mat image_;
 };
 
-TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetWhereTheyProject) {
+TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetAndMatchTheReference) {
   ASSERT_FALSE(image_.empty()) << "acus screenshot --ct failed for " << scenario_;
   const app::ScenarioLoad load = app::load_scenario(scenario_);
   ASSERT_TRUE(load.ok()) << load.error;
@@ -426,7 +428,7 @@ TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetWhereTheyProject) {
   std::string error;
   auto session = app::Session::create(sc, &error);
   ASSERT_TRUE(session) << error;
-  session->run_until(4.0);
+  session->run_until(1.0);
   const sim::Snapshot& s = session->snapshot();
   ASSERT_TRUE(session->status().em_tip);
 
@@ -460,16 +462,18 @@ TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetWhereTheyProject) {
     const Rect tissue = window(v, 0.015, 0.030, 6);
     EXPECT_GT(fraction(image_, tissue, grey_tissue), 0.9);
     EXPECT_LT(fraction(image_, tissue, is_viridis), 0.05);
-    // air 8 mm above the surface: black (negative control for the grey)
-    const Rect air = window(v, 0.015, -0.008, 4);
+    // air 6 mm above the surface (left of the axis: B's label is on the right): black, a
+    // negative control for the grey
+    const Rect air = window(v, -0.015, -0.006, 4);
     EXPECT_GT(fraction(image_, air, black), 0.9);
     EXPECT_LT(fraction(image_, air, grey_tissue), 0.05);
   }
   {
     SCOPED_TRACE("the needle bright on the along-needle slice, 5 mm deep and 6 mm above");
+    // (between the fiducials N1, the puncture at about 3 mm, and N, the tip at 10 mm)
     for (double depth : {0.005, -0.006}) {
-      const Rect on = window(2, 0.0, depth, 3);
-      EXPECT_GE(fraction(image_, on, white) * on.area(), 4.0) << "depth " << depth;
+      const Rect on = window(2, 0.0, depth, 2);
+      EXPECT_GE(fraction(image_, on, white) * on.area(), 3.0) << "depth " << depth;
       for (double beside : {-0.008, 0.008}) {
         const Rect off = window(2, beside, depth, 3);
         EXPECT_EQ(fraction(image_, off, white), 0.0) << "beside " << beside << ", depth " << depth;
@@ -491,11 +495,8 @@ TEST_F(ScreenshotCt, SlicesShowCtGreyTheNeedleAndTheTargetWhereTheyProject) {
       EXPECT_LT(fraction(image_, below, magenta), 0.1) << "view " << v;
     }
   }
-}
-
-TEST_F(ScreenshotCt, MatchesTheReferenceImage) {
-  ASSERT_FALSE(image_.empty()) << "acus screenshot --ct failed for " << scenario_;
-  const std::string ref_path = std::string(ACUS_SOURCE_DIR) + "/tests/app/data/default-ct-4s.png";
+  SCOPED_TRACE("the whole picture against the reference");
+  const std::string ref_path = std::string(ACUS_SOURCE_DIR) + "/tests/app/data/ct-screenshot-1s.png";
   const cv::Mat ref = cv::imread(ref_path, cv::IMREAD_COLOR);
   ASSERT_FALSE(ref.empty()) << "no reference image " << ref_path;
   ASSERT_EQ(ref.size(), image_.size());
