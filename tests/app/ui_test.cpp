@@ -194,3 +194,131 @@ TEST(Panels, ControlsGrowByTheOpenIgtLinkRowsAndFit) {
 
 }  // namespace
 }  // namespace acus::app
+
+#include "app/slice_view.h"
+
+namespace acus::app {
+namespace {
+
+// Picking on the slice views (issue 8 item 3): a click on a slice picture in the Imaging tab's
+// mode, or with Ctrl / Shift, returns the plane's point under the cursor as a target or an
+// obstacle request. The cursor is put where slice_content_rects() + slice_geometry() (what the
+// screenshot test uses) place a known point, so this also checks that geometry against
+// ImGui's real layout. With a registered CT there are three views, the third along the needle.
+TEST(Panels, ClicksOnSliceViewsPickTargetsAndObstacles) {
+  ImGuiContext* ctx = ImGui::CreateContext();
+  ImGuiIO& io = ImGui::GetIO();
+  io.DisplaySize = ImVec2(1280.0f, 720.0f);
+  io.DeltaTime = 1.0f / 60.0f;
+  io.IniFilename = nullptr;
+  unsigned char* pixels = nullptr;
+  int w = 0, h = 0;
+  io.Fonts->GetTexDataAsRGBA32(&pixels, &w, &h);
+  Scenario scenario;
+  scenario.targets.push_back(Target{"T", Eigen::Vector3d(0.0, 0.0, -0.04)});
+  SessionStatus status;
+  status.em_tip = Eigen::Vector3d(0.0, 0.0, -0.01);
+  sim::Snapshot snapshot;
+  snapshot.box_min = Eigen::Vector3d(-0.03, -0.03, -0.05);
+  snapshot.box_max = Eigen::Vector3d(0.03, 0.03, 0.0);
+  UiFrame f;
+  f.status = &status;
+  f.snapshot = &snapshot;
+  f.scenario = &scenario;
+  ImagingView imaging;
+  f.imaging = &imaging;
+  render::DrawOptions options;
+  PanelLayout layout;
+  const UiLayout l = compute_layout(1280.0f, 720.0f);
+  // one click at world point p on view `v` of `views`: returns the frame's requests
+  auto click = [&](int views, int v, const SlicePlane& plane, const Eigen::Vector3d& p, bool ctrl,
+                   bool shift) {
+    ImVec2 cmin[3], cmax[3];
+    slice_content_rects(l, views, 13.0f, cmin, cmax);
+    const SliceGeometry g = slice_geometry(cmin[v], cmax[v], 17.0f, snapshot.box_min, snapshot.box_max, plane);
+    EXPECT_TRUE(g.ok);
+    io.MousePos = g.to_px(plane.to_plane(p));
+    io.KeyCtrl = ctrl;
+    io.KeyShift = shift;
+    PanelRequests r;
+    for (int frame = 0; frame < 4; ++frame) {  // placed, hovered, pressed, released
+      io.MouseDown[0] = frame == 2;
+      ImGui::NewFrame();
+      const PanelRequests got = draw_panels(f, options, layout);
+      if (frame == 2) r = got;
+      ImGui::Render();
+    }
+    return r;
+  };
+  const Eigen::Vector3d centre = scenario.targets.front().position;
+  const double pixel = 60e-3 / 150.0;  // well above the picture's mm per pixel
+  {
+    SCOPED_TRACE("no mode, no modifier: nothing");
+    const PanelRequests r = click(2, 0, axis_plane(1, centre), Eigen::Vector3d(0.01, 0.0, -0.02), false, false);
+    EXPECT_FALSE(r.target);
+    EXPECT_FALSE(r.obstacle);
+  }
+  {
+    SCOPED_TRACE("Ctrl+click on the axial view: the target there");
+    const Eigen::Vector3d p(0.01, 0.0, -0.02);
+    const PanelRequests r = click(2, 0, axis_plane(1, centre), p, true, false);
+    ASSERT_TRUE(r.target);
+    EXPECT_LT((*r.target - p).norm(), pixel) << r.target->transpose();
+    EXPECT_FALSE(r.obstacle);
+  }
+  {
+    SCOPED_TRACE("obstacle mode on the sagittal view: a sphere of the tab's radius");
+    imaging.pick = PickMode::Obstacle;
+    imaging.obstacle_radius = 4e-3;
+    const Eigen::Vector3d p(0.0, -0.012, -0.03);
+    const PanelRequests r = click(2, 1, axis_plane(0, centre), p, false, false);
+    ASSERT_TRUE(r.obstacle);
+    EXPECT_LT((r.obstacle->centre - p).norm(), pixel) << r.obstacle->centre.transpose();
+    EXPECT_DOUBLE_EQ(r.obstacle->radius, 4e-3);
+    EXPECT_FALSE(r.target);
+  }
+  {
+    SCOPED_TRACE("with a registered CT: three views, Shift+click on the one along the needle");
+    auto image = std::make_shared<CtImage>();
+    auto volume = std::make_shared<devices::CtVolume>();
+    volume->dims = Eigen::Vector3i(2, 2, 2);
+    volume->hu.assign(8, 40);
+    image->volume = volume;
+    image->registered = true;
+    imaging.image = image;
+    imaging.pick = PickMode::Off;
+    int uploads = 0;
+    imaging.upload = [&](int, int, int, const std::vector<uint8_t>&) {
+      ++uploads;
+      return reinterpret_cast<ImTextureID>(static_cast<intptr_t>(1));
+    };
+    const SlicePlane plane = needle_plane(scenario.procedure.entry_point, scenario.procedure.direction,
+                                          status.em_tip, snapshot.needle_base.linear().col(0));
+    const Eigen::Vector3d p = plane.to_world(-0.008, -0.025);
+    const PanelRequests r = click(3, 2, plane, p, false, true);
+    EXPECT_TRUE(layout.ct_views);
+    ASSERT_TRUE(r.obstacle);
+    EXPECT_LT((r.obstacle->centre - p).norm(), pixel) << r.obstacle->centre.transpose();
+    EXPECT_GE(uploads, 3);  // each view uploaded its picture
+    // the cache holds them while nothing changes; a new window/level resamples all three
+    auto frames = [&](int n) {
+      for (int frame = 0; frame < n; ++frame) {
+        ImGui::NewFrame();
+        draw_panels(f, options, layout);
+        ImGui::Render();
+      }
+    };
+    io.MousePos = ImVec2(5.0f, 5.0f);  // off the pictures (the hover line changes nothing)
+    frames(2);
+    const int settled = uploads;
+    frames(2);
+    EXPECT_EQ(uploads, settled);
+    imaging.level = 100.0;
+    frames(1);
+    EXPECT_EQ(uploads, settled + 3);
+  }
+  ImGui::DestroyContext(ctx);
+}
+
+}  // namespace
+}  // namespace acus::app
