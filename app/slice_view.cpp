@@ -215,7 +215,7 @@ std::optional<SlicePick> draw_slice_view(const char* title, const char* axis_nam
     for (const auto& p : s.needle) px.push_back(to_px((to_picture * p.cast<double>()).cast<float>()));
     draw->AddPolyline(px.data(), static_cast<int>(px.size()), IM_COL32(255, 80, 80, 200), 0, 1.0f);
     shown.push_back({(to_picture * s.needle_tip).cast<float>(), {1.0f, 0.3f, 0.3f}, 0.001f,
-                     "N true (debug)"});
+                     "truth"});
   }
   // planning obstacles: their section where the plane cuts them, else hollow at the projection
   if (f.status) {
@@ -248,7 +248,7 @@ std::optional<SlicePick> draw_slice_view(const char* title, const char* axis_nam
     const float off_plane = static_cast<float>(plane.distance(m.position.cast<double>()));
     char label[48];
     if (inside) {
-      const float r = m.label.size() > 1 && m.label[0] == 'N' && m.label[1] != ' ' ? 3.0f : 4.5f;
+      const float r = m.label.size() > 1 && m.label[0] == 'N' ? 3.0f : 4.5f;
       if (std::abs(off_plane) > 1e-3f) {
         draw->AddCircle(p, r + 0.5f, c, 12, 2.0f);
         std::snprintf(label, sizeof(label), "%s %+.1f", m.label.c_str(),
