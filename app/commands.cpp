@@ -291,8 +291,11 @@ int cmd_run(const RunOptions& o) {
       return kExitBadInput;
     }
     if (o.igtl_ct) {
-      const devices::CtScanner scanner(session->scenario().ct);
-      const devices::CtScan scan = scanner.scan(session->snapshot());
+      // the pre-operative scan and seed 003's registration against the EM references measured
+      // at the start (app/ct_imaging.h), as the GUI's Imaging tab does
+      const CtImage scan =
+          scan_and_register(session->snapshot(), session->scenario(),
+                            measured_references(session->status().devices), "pre-op");
       if (!scan.volume) {
         std::cerr << "acus: " << o.scenario << ": [devices.ct]: " << scan.error << "\n";
         return kExitBadInput;
@@ -300,7 +303,14 @@ int cmd_run(const RunOptions& o) {
       const Eigen::Vector3i& d = scan.volume->dims;
       std::fprintf(stderr, "acus: igtl: CT %d x %d x %d voxels scanned in %.2f s, served as IMAGE 'CT'\n",
                    d.x(), d.y(), d.z(), scan.seconds);
-      igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*scan.volume)));
+      if (scan.registered) {
+        std::fprintf(stderr, "acus: igtl: %d of %d markers, ICP RMS (eq. 12, seed 003) %.3f mm, "
+                     "served as TRANSFORM 'CtToEm'\n", scan.markers_found, scan.markers_expected,
+                     units::to_mm(scan.icp_rms));
+      } else {
+        std::fprintf(stderr, "acus: igtl: CT %s (no TRANSFORM 'CtToEm')\n", scan.error.c_str());
+      }
+      serve_ct(*igtl, session->scenario(), scan);
     }
     igtl->publish(igtl_publisher.frame(session->scenario(), session->snapshot(), session->status()));
   }

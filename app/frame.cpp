@@ -334,9 +334,7 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
       if (!igtl) std::cerr << "acus: " << e << "\n";
       if (igtl) igtl_view.address = igtl_options.bind + ":" + std::to_string(igtl->port());
       // the newest GUI scan, for clients that ask (GET_IMAGE)
-      if (igtl && imaging.image && imaging.image->volume) {
-        igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*imaging.image->volume)));
-      }
+      if (igtl && imaging.image) serve_ct(*igtl, scenario, *imaging.image);  // and CtToEm
       runner.post_igtl(igtl);
     } else if (!on && igtl) {
       runner.post_igtl(nullptr);  // the simulation thread lets go of it; the last owner joins it
@@ -371,9 +369,7 @@ int run_gui(Session& session, std::string* error, const IgtlServerOptions& igtl_
                    im.label.c_str(), im.markers_found, im.markers_expected,
                    units::to_mm(im.icp_rms), im.seconds, im.error.empty() ? "" : "; ",
                    im.error.c_str());
-      if (igtl && imaging.image->volume) {
-        igtl->publish_image(std::make_shared<const IgtlImage>(igtl_image(*imaging.image->volume)));
-      }
+      if (igtl) serve_ct(*igtl, scenario, im);  // IMAGE "CT" and, registered, TRANSFORM "CtToEm"
     }
     imaging.busy = ct_job.busy();
     imaging.progress = ct_job.progress();

@@ -82,13 +82,21 @@ void append_image(Bytes* out, const IgtlImage& im, igtl::TimeStamp::Pointer& ts)
   msg->SetDimensions(im.dims.x(), im.dims.y(), im.dims.z());
   msg->SetSpacing(static_cast<float>(im.spacing_mm.x()), static_cast<float>(im.spacing_mm.y()),
                   static_cast<float>(im.spacing_mm.z()));
-  msg->SetScalarType(igtl::ImageMessage::TYPE_INT16);
+  const bool u8 = !im.gray.empty();
+  msg->SetScalarType(u8 ? igtl::ImageMessage::TYPE_UINT8 : igtl::ImageMessage::TYPE_INT16);
   msg->SetEndian(igtl_is_little_endian() ? igtl::ImageMessage::ENDIAN_LITTLE
                                          : igtl::ImageMessage::ENDIAN_BIG);
   msg->SetCoordinateSystem(igtl::ImageMessage::COORDINATE_RAS);
   msg->SetSubVolume(im.dims.x(), im.dims.y(), im.dims.z(), 0, 0, 0);
   msg->AllocateScalars();
-  std::memcpy(msg->GetScalarPointer(), im.voxels.data(), im.voxels.size() * sizeof(int16_t));
+  const size_t n = static_cast<size_t>(im.dims.x()) * im.dims.y() * im.dims.z();
+  const size_t have = u8 ? im.gray.size() : im.voxels.size();
+  if (have != n) return;  // an inconsistent image is not sent (the makers size it)
+  if (u8) {
+    std::memcpy(msg->GetScalarPointer(), im.gray.data(), n);
+  } else {
+    std::memcpy(msg->GetScalarPointer(), im.voxels.data(), n * sizeof(int16_t));
+  }
   Eigen::Vector3d centre = im.ijk_to_ras.block<3, 1>(0, 3);
   igtl::Matrix4x4 m;
   igtl::IdentityMatrix(m);
@@ -190,7 +198,26 @@ void IgtlServer::publish(const IgtlFrame& frame) {
     if (pending_strings_.size() < kMaxPendingOther) {
       pending_strings_.insert(pending_strings_.end(), frame.strings.begin(), frame.strings.end());
     }
+    if (frame.image) {
+      live_image_ = frame.image;
+      ++live_image_seq_;
+    }
     ++latest_seq_;
+  }
+  wake();
+}
+
+void IgtlServer::set_fixed_transform(const IgtlTransform& transform) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = std::find_if(fixed_.begin(), fixed_.end(),
+                           [&](const IgtlTransform& t) { return t.name == transform.name; });
+    if (it != fixed_.end()) {
+      *it = transform;
+    } else {
+      fixed_.push_back(transform);
+    }
+    ++latest_seq_;  // sent with the next frame even when the simulation is paused
   }
   wake();
 }
@@ -226,8 +253,8 @@ std::vector<std::string> IgtlServer::take_log() {
 void IgtlServer::loop() {
   std::vector<std::unique_ptr<Client>> clients;
   std::vector<IgtlClientStats> closed;  // clients gone, newest last
-  std::shared_ptr<const Bytes> last_frame, image_bytes;
-  int64_t packed_seq = 0, packed_image_seq = 0;
+  std::shared_ptr<const Bytes> last_frame, image_bytes, live_image_bytes;
+  int64_t packed_seq = 0, packed_image_seq = 0, packed_live_seq = 0;
   auto last_pack = Clock::now() - std::chrono::hours(1);
   const auto min_gap = std::chrono::duration<double>(
       options_.max_rate_hz > 0.0 ? 1.0 / options_.max_rate_hz : 0.0);
@@ -275,7 +302,9 @@ void IgtlServer::loop() {
         enqueue(c, last_frame, false);
         break;
       case IgtlIncoming::Kind::GetImage:
-        if (image_bytes) {
+        if (in.device == "Ultrasound" && live_image_bytes) {
+          enqueue(c, live_image_bytes, false);
+        } else if (image_bytes) {
           enqueue(c, image_bytes, false);
         } else {
           auto b = std::make_shared<Bytes>();
@@ -344,10 +373,16 @@ void IgtlServer::loop() {
     if (frame_due || (seq != packed_seq && Clock::now() - last_pack >= min_gap)) {
       IgtlFrame frame;
       std::vector<IgtlString> strings;
+      std::shared_ptr<const IgtlImage> live;
       {
         std::lock_guard<std::mutex> lock(mutex_);
         frame.time = latest_.time;
         frame.transforms = latest_.transforms;
+        frame.transforms.insert(frame.transforms.end(), fixed_.begin(), fixed_.end());
+        if (live_image_seq_ != packed_live_seq) {
+          live = live_image_;
+          packed_live_seq = live_image_seq_;
+        }
         frame.status_code = latest_.status_code;
         frame.status_name = latest_.status_name;
         frame.status_text = latest_.status_text;
@@ -359,6 +394,16 @@ void IgtlServer::loop() {
       for (const IgtlTransform& t : frame.transforms) append_transform(b.get(), t, ts);
       append_status(b.get(), frame.status_code, frame.status_name, frame.status_text, ts);
       last_frame = b;
+      // a new live image goes out with this frame only (droppable with it)
+      std::shared_ptr<const Bytes> with_image = last_frame;
+      if (live) {
+        auto ib = std::make_shared<Bytes>();
+        append_image(ib.get(), *live, ts);
+        live_image_bytes = ib;
+        auto both = std::make_shared<Bytes>(*ib);
+        both->insert(both->end(), b->begin(), b->end());
+        with_image = both;
+      }
       last_pack = Clock::now();
       ++frames_packed_;
       std::shared_ptr<Bytes> text;
@@ -368,7 +413,7 @@ void IgtlServer::loop() {
       }
       for (auto& c : clients) {
         if (text) enqueue(*c, text, false);  // events are not dropped with frames
-        enqueue(*c, last_frame, true);
+        enqueue(*c, with_image, true);
       }
     }
 

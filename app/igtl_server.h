@@ -43,6 +43,8 @@ struct IgtlString {
   std::string text;
 };
 
+struct IgtlImage;
+
 /// What the simulation publishes after a step.
 struct IgtlFrame {
   double time = 0.0;                    // simulated time [s]
@@ -51,9 +53,12 @@ struct IgtlFrame {
   std::string status_name;              // error name (at most 20 characters)
   std::string status_text;              // e.g. "t=1.234 s depth 12.3 mm"
   std::vector<IgtlString> strings;      // new since the last publication, sent once each
+  std::shared_ptr<const IgtlImage> image;  // a new live image (the ultrasound slice) or null:
+                                           // sent once, with the next frame packed, and
+                                           // dropped with it by a client that does not read
 };
 
-/// A volume sent as IMAGE (int16 scalars, x fastest).
+/// A volume sent as IMAGE (int16 scalars, or uint8 ones when `gray` is set; x fastest).
 struct IgtlImage {
   std::string name = "CT";
   Eigen::Vector3i dims = Eigen::Vector3i::Zero();
@@ -62,6 +67,7 @@ struct IgtlImage {
                                                              // translation the centre of voxel
                                                              // (0,0,0) [mm]
   std::vector<int16_t> voxels;
+  std::vector<uint8_t> gray;  // uint8 scalars instead of `voxels` when not empty (B-mode)
 };
 
 /// How the server runs.
@@ -102,6 +108,9 @@ class IgtlServer {
   void publish(const IgtlFrame& frame);
   /// Sends `image` once to every client, and again to new clients and on GET_IMAGE.
   void publish_image(std::shared_ptr<const IgtlImage> image);
+  /// A TRANSFORM sent with every frame from now on (a registration result); one of the same
+  /// name is replaced. Any thread.
+  void set_fixed_transform(const IgtlTransform& transform);
   /// The checked TRANSFORMs received since the last call, oldest first (at most 256 kept).
   std::vector<IgtlIncoming> take_incoming();
   /// Every client seen so far (closed ones too, at most the 64 newest).
@@ -128,6 +137,9 @@ class IgtlServer {
   std::vector<IgtlString> pending_strings_;
   std::shared_ptr<const IgtlImage> image_;
   int64_t image_seq_ = 0;
+  std::shared_ptr<const IgtlImage> live_image_;  // the newest frame's image (IgtlFrame::image)
+  int64_t live_image_seq_ = 0;
+  std::vector<IgtlTransform> fixed_;             // set_fixed_transform()
   std::vector<IgtlIncoming> inbox_;
   std::vector<IgtlClientStats> stats_;   // a copy of the clients' numbers, for clients()
   std::vector<std::string> log_;

@@ -61,6 +61,17 @@ IgtlFrame IgtlPublisher::frame(const Scenario& scenario, const sim::Snapshot& sn
     f.transforms.push_back({"EmReference" + std::to_string(i), pose_to_ras(scenario, refs[i])});
   }
 
+  // the ultrasound slice at the probe's rate (UltrasoundProbe::sample, simulated time)
+  if (scenario.ultrasound_present) {
+    if (!probe_ || snap.time < last_time_) {
+      probe_ = std::make_unique<devices::UltrasoundProbe>(scenario.ultrasound);
+    }
+    last_time_ = snap.time;
+    if (const std::optional<devices::UltrasoundFrame> us = probe_->sample(snap)) {
+      f.image = std::make_shared<const IgtlImage>(igtl_ultrasound_image(scenario, *us));
+    }
+  }
+
   char text[160];
   std::snprintf(text, sizeof text, "t=%.3f s, depth %.2f mm, target depth %.2f mm", snap.time,
                 units::to_mm(status.insertion_depth), units::to_mm(status.target_depth));
@@ -130,6 +141,52 @@ IgtlImage igtl_image(const devices::CtVolume& v) {
   im.ijk_to_ras.block<3, 1>(0, 3) = kLpsToRas * v.origin / units::kMm;
   im.voxels = v.hu;
   return im;
+}
+
+}  // namespace acus::app
+
+namespace acus::app {
+
+IgtlImage igtl_ultrasound_image(const Scenario& scenario, const devices::UltrasoundFrame& f) {
+  IgtlImage im;
+  im.name = "Ultrasound";
+  const double p = f.image.pixel_size;
+  const double thickness = scenario.ultrasound.slice_thickness;
+  im.dims = {f.image.cols, f.image.rows, 1};
+  im.spacing_mm = Eigen::Vector3d(p, p, thickness) / units::kMm;
+  // voxel (i, j, 0) -> F_u ((i + 0.5) p - width / 2, (j + 0.5) p, 0) [m] -> world -> RAS [mm]
+  Eigen::Matrix4d ijk_to_u = Eigen::Matrix4d::Identity();
+  ijk_to_u.diagonal().head<3>() = Eigen::Vector3d(p, p, thickness);
+  ijk_to_u.block<3, 1>(0, 3) = Eigen::Vector3d(0.5 * p - 0.5 * f.width, 0.5 * p, 0.0);
+  im.ijk_to_ras = ras_from_world(scenario) * f.probe.matrix() * ijk_to_u;
+  im.gray = f.image.gray;
+  return im;
+}
+
+Eigen::Matrix4d ct_to_em_ras(const Scenario& scenario, const CtImage& image) {
+  // p_RAS(CT) = 1000 D p_c; p_c = T_c_tracker p_tracker (estimated); p_RAS = ras_from_world
+  // p_tracker, so CtToEm = ras_from_world * T_c_tracker^-1 * (1000 D)^-1
+  Eigen::Matrix4d ct_ras_from_c = Eigen::Matrix4d::Identity();
+  ct_ras_from_c.block<3, 3>(0, 0) = kLpsToRas / units::kMm;
+  return ras_from_world(scenario) * image.T_c_tracker.inverse().matrix() * ct_ras_from_c.inverse();
+}
+
+Eigen::Matrix4d ct_to_reference0_ras(const CtImage& image) {
+  // T_w_c conjugated by D like a pose (pose_to_ras): CT-RAS [mm] -> F_w with its x, y flipped
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.block<3, 3>(0, 0) = kLpsToRas * image.T_w_c.linear() * kLpsToRas;
+  m.block<3, 1>(0, 3) = kLpsToRas * image.T_w_c.translation() / units::kMm;
+  return m;
+}
+
+bool serve_ct(IgtlServer& server, const Scenario& scenario, const CtImage& image) {
+  if (!image.volume) return false;
+  server.publish_image(std::make_shared<const IgtlImage>(igtl_image(*image.volume)));
+  if (image.registered) {
+    server.set_fixed_transform({"CtToEm", ct_to_em_ras(scenario, image)});
+    server.set_fixed_transform({"CtToEmReference0", ct_to_reference0_ras(image)});
+  }
+  return true;
 }
 
 }  // namespace acus::app

@@ -21,6 +21,25 @@
 // each simulation event (contact, puncture of layer k, layer exit) and STRING "Log" for
 // each warning in the session's log.
 //
+// With [devices.ultrasound] in the scenario, IMAGE "Ultrasound": the newest B-mode frame of a
+// probe made from the scenario's settings (devices/ultrasound.h), rendered on the simulation's
+// thread at the probe's frame rate (simulated time) and sent with the next frame (so a client
+// that does not read drops it with the frame): uint8, cols x rows x 1, spacing pixel x pixel x
+// slice thickness [mm], placed in RAS through the same map as the poses (pixel (0, 0)'s centre
+// at the probe frame F_u's (0.5 p - width / 2, 0.5 p, 0); i along F_u's x (lateral), j along
+// its y (the beam, depth down the image), k along the insertion axis).
+//
+// After a CT scan with a registration (acus run --igtl-ct, or a GUI scan: serve_ct()),
+// TRANSFORM "CtToEm" with every frame: the estimated CT -> EM tracker map of seed 003 (ICP's
+// T_w_c and the measured pose of EM reference 0) from the IMAGE "CT"'s RAS (where that IMAGE
+// puts a voxel) to the RAS of the streamed poses, mm: p_RAS = CtToEm * p_RAS(CT). Put the CT
+// volume under it in Slicer to see the CT where the registration says it is; with a perfect
+// registration it is the identity, so its offset from the identity is the registration error.
+// TRANSFORM "CtToEmReference0": ICP's T_w_c alone (eq. 12's fit, seed 003), from the CT's RAS
+// to EM reference 0's frame F_w written like the poses (rotation D R D, translation D t, mm):
+// in Slicer, the CT under CtToEmReference0 under EmReference0 is the seed's chain
+// CT -> reference -> tracker with the reference's true pose (the streamed one).
+//
 // Received TRANSFORMs: a device named "Target" (any case) moves the session's target to its
 // translation (Session::set_target, between steps); any other name is ignored with one log
 // line per name.
@@ -30,10 +49,12 @@
 #include <set>
 #include <string>
 
+#include "app/ct_imaging.h"
 #include "app/igtl_server.h"
 #include "app/scenario.h"
 #include "app/session.h"
 #include "devices/ct_scanner.h"
+#include "devices/ultrasound.h"
 #include "sim/snapshot.h"
 
 namespace acus::app {
@@ -49,9 +70,12 @@ Eigen::Vector3d point_from_ras(const Scenario& scenario, const Eigen::Vector3d& 
 class IgtlPublisher {
  public:
   /// The frame of this state; the events and warnings not yet sent go into its strings.
+  /// With [devices.ultrasound] its image is a new B-mode frame when one is due.
   IgtlFrame frame(const Scenario& scenario, const sim::Snapshot& snap, const SessionStatus& status);
 
  private:
+  std::unique_ptr<devices::UltrasoundProbe> probe_;  // made at the first frame that needs it
+  double last_time_ = 0.0;                           // a reset (time going back) remakes it
   size_t events_sent_ = 0;
   size_t log_sent_ = 0;
   std::string last_log_;  // the newest log line sent (the log is trimmed from the front)
@@ -63,5 +87,20 @@ std::string apply_igtl(Session& session, const IgtlIncoming& in, std::set<std::s
 
 /// A CT volume (in F_c) as an IMAGE in RAS.
 IgtlImage igtl_image(const devices::CtVolume& volume);
+
+/// An ultrasound frame as IMAGE "Ultrasound" in RAS (see above).
+IgtlImage igtl_ultrasound_image(const Scenario& scenario, const devices::UltrasoundFrame& frame);
+
+/// The CtToEm matrix of a registered scan (see above; identity translation/rotation when the
+/// estimate equals the scanner's true pose).
+Eigen::Matrix4d ct_to_em_ras(const Scenario& scenario, const CtImage& image);
+
+/// ICP's T_w_c (CT -> EM reference 0's frame F_w) as TRANSFORM "CtToEmReference0" (see above).
+Eigen::Matrix4d ct_to_reference0_ras(const CtImage& image);
+
+/// Serves a finished scan: IMAGE "CT" (when it has a volume) and, when registered, TRANSFORM
+/// "CtToEm" and "CtToEmReference0" with every frame. What the GUI calls when a scan finishes and what
+/// acus run --igtl-ct calls. Returns false when there is nothing to serve.
+bool serve_ct(IgtlServer& server, const Scenario& scenario, const CtImage& image);
 
 }  // namespace acus::app

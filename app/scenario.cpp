@@ -1272,6 +1272,7 @@ void read_scenario(const Reader& root, Scenario& s) {
     if (const auto t = devices->table("force_sensor")) read_force_sensor(*t, s.force_sensor);
     if (const auto t = devices->table("ct")) read_ct(*t, s.ct, s.em_tracker.references);
     if (const auto t = devices->table("ultrasound")) {
+      s.ultrasound_present = true;
       read_ultrasound(*t, s.ultrasound, s.procedure.direction.normalized());
     }
   }

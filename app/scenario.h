@@ -120,6 +120,8 @@ struct Scenario {
   devices::CtScannerParams ct;      // [devices.ct] and each layer's `hu` (issue 8)
   devices::UltrasoundParams ultrasound;  // [devices.ultrasound] and each layer's
                                          // `echogenicity` (issue 8); the axis from [procedure]
+  bool ultrasound_present = false;       // the file has [devices.ultrasound] (the OpenIGTLink
+                                         // server streams its slice then)
   TeleopParams teleop;              // [teleop]
   AssistantSettings assistant;      // [assistant]
   std::string text;                 // the file's text (recordings carry it)

@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <map>
@@ -29,6 +30,8 @@
 #include "app/scenario.h"
 #include "app/session.h"
 #include "app/sim_runner.h"
+#include "devices/ultrasound.h"
+#include "sim/core/units.h"
 
 namespace acus::app {
 namespace {
@@ -72,7 +75,10 @@ struct Received {
   std::string text;
   int code = -1;
   int dims[3] = {0, 0, 0};
+  float spacing[3] = {0, 0, 0};
+  int scalar_type = -1;
   std::vector<int16_t> voxels;
+  std::vector<uint8_t> gray;  // uint8 images
 };
 
 // The name the server gives a client: its address and port as the server sees them.
@@ -131,9 +137,17 @@ bool receive(Client* c, Received* out) {
     igtl::ImageMessage::Pointer m = igtl::ImageMessage::New();
     if (!body(m.GetPointer())) return false;
     m->GetDimensions(out->dims);
+    m->GetSpacing(out->spacing);
     m->GetMatrix(out->matrix);
-    const auto* p = static_cast<const int16_t*>(m->GetScalarPointer());
-    out->voxels.assign(p, p + out->dims[0] * out->dims[1] * out->dims[2]);
+    out->scalar_type = m->GetScalarType();
+    const size_t n = static_cast<size_t>(out->dims[0]) * out->dims[1] * out->dims[2];
+    if (out->scalar_type == igtl::ImageMessage::TYPE_UINT8) {
+      const auto* p = static_cast<const uint8_t*>(m->GetScalarPointer());
+      out->gray.assign(p, p + n);
+    } else {
+      const auto* p = static_cast<const int16_t*>(m->GetScalarPointer());
+      out->voxels.assign(p, p + n);
+    }
   } else {
     return false;
   }
@@ -158,7 +172,7 @@ IgtlFrame tip_frame(double x_mm) {
   return f;
 }
 
-std::unique_ptr<Session> small_session() {
+std::unique_ptr<Session> small_session(const std::string& extra = "") {
   const ScenarioLoad load = parse_scenario(R"([scenario]
 name = "igtl"
 [phantom]
@@ -174,7 +188,7 @@ young_modulus_kpa = 25
 [[targets]]
 name = "T"
 position_mm = [1, 2, 12]
-)", "igtl.toml");
+)" + extra, "igtl.toml");
   EXPECT_TRUE(load.ok()) << load.error;
   std::string error;
   auto s = Session::create(*load.scenario, &error);
@@ -564,6 +578,258 @@ TEST(IgtlPublisher, SendsEachEventAndLogLineOnce) {
   status.log.erase(status.log.begin(), status.log.begin() + 3);  // trimmed, then 3 new lines
   status.log.insert(status.log.end(), {"a", "b", "c"});
   EXPECT_EQ(strings("Log"), (std::vector<std::string>{"a", "b", "c"}));
+}
+
+// ---- the ultrasound slice (IMAGE "Ultrasound") ----
+
+const char* const kUltrasound = R"(
+[devices.ultrasound]
+pixel_mm = 0.2
+width_mm = 16
+depth_mm = 20
+rate_hz = 25
+)";
+
+Eigen::Matrix4d matrix_of(const Received& m) {
+  Eigen::Matrix4d out;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) out(r, c) = m.matrix[r][c];
+  }
+  return out;
+}
+
+Eigen::Vector3d to_ras(const Scenario& s, const Eigen::Vector3d& world_m) {
+  return (ras_from_world(s) * world_m.homogeneous()).head<3>();
+}
+
+TEST(IgtlPublisher, RendersTheUltrasoundSliceAtTheProbesRateOnlyWithItsTable) {
+  auto session = small_session(kUltrasound);
+  ASSERT_TRUE(session);
+  ASSERT_TRUE(session->scenario().ultrasound_present);
+  auto plain = small_session();
+  ASSERT_FALSE(plain->scenario().ultrasound_present);
+  IgtlPublisher pub, plain_pub;
+  int images = 0, plain_images = 0;
+  const double seconds = 0.4;  // simulated: 25 Hz gives the frames of t = 0, 0.04, ..., 0.4
+  const double h = session->scenario().model.solver.time_step;
+  images += pub.frame(session->scenario(), session->snapshot(), session->status()).image != nullptr;
+  while (session->snapshot().time + 0.5 * h < seconds) {
+    session->step();
+    plain->step();
+    images += pub.frame(session->scenario(), session->snapshot(), session->status()).image != nullptr;
+    plain_images +=
+        plain_pub.frame(plain->scenario(), plain->snapshot(), plain->status()).image != nullptr;
+  }
+  EXPECT_NEAR(images, seconds * 25.0 + 1.0, 1.0);
+  EXPECT_EQ(plain_images, 0);
+}
+
+TEST(IgtlServer, StreamsTheUltrasoundSliceAcrossTheTip) {
+  auto session = small_session(kUltrasound);
+  ASSERT_TRUE(session);
+  while (session->status().insertion_depth < 3e-3 && session->snapshot().time < 5.0) session->step();
+  ASSERT_GE(session->status().insertion_depth, 3e-3);
+  auto server = start_server();
+  ASSERT_TRUE(server);
+  Client::Pointer c = connect(server->port());
+  ASSERT_TRUE(eventually([&] { return !server->clients().empty(); }));
+  IgtlPublisher pub;  // new: its first frame renders this snapshot
+  const IgtlFrame f = pub.frame(session->scenario(), session->snapshot(), session->status());
+  ASSERT_TRUE(f.image);
+  server->publish(f);
+  Received m;
+  bool got = false;
+  for (int i = 0; i < 1000 && !got && receive(c.GetPointer(), &m); ++i) {
+    got = m.type == "IMAGE" && m.device == "Ultrasound";
+  }
+  ASSERT_TRUE(got);
+  // size and spacing from the scenario: 16 x 20 mm of 0.2 mm pixels, the 1 mm slice (default)
+  EXPECT_EQ(m.scalar_type, igtl::ImageMessage::TYPE_UINT8);
+  EXPECT_EQ(m.dims[0], 80);
+  EXPECT_EQ(m.dims[1], 100);
+  EXPECT_EQ(m.dims[2], 1);
+  EXPECT_NEAR(m.spacing[0], 0.2, 1e-6);
+  EXPECT_NEAR(m.spacing[1], 0.2, 1e-6);
+  EXPECT_NEAR(m.spacing[2], 1.0, 1e-6);
+  // the pixels: the frame a probe of the same settings renders of this snapshot
+  devices::UltrasoundProbe probe(session->scenario().ultrasound);
+  const devices::UltrasoundFrame ref = probe.render(session->snapshot());
+  ASSERT_TRUE(ref.truth.needle_crosses);
+  EXPECT_EQ(m.gray, ref.image.gray);
+  // the plane: the true tip in the image's (i, j, k) axes, from OpenIGTLink's centre
+  const Eigen::Matrix4d M = matrix_of(m);
+  const Eigen::Vector3d tip = to_ras(session->scenario(), session->snapshot().needle_tip);
+  const Eigen::Vector3d d = M.block<3, 3>(0, 0).transpose() * (tip - M.block<3, 1>(0, 3));
+  // the plane lies lag = 0.5 mm behind the tip, within 4 sigma of the placement noise (0.2 mm)
+  const devices::UltrasoundParams& us = session->scenario().ultrasound;
+  EXPECT_NEAR(d.z(), units::to_mm(us.lag), 4.0 * units::to_mm(us.placement_noise));
+  // in the plane: the tip's pixel is where the probe says the needle crosses (it is nearly
+  // along the axis), and the needle's echo is bright there against the tissue's speckle
+  const double i = d.x() / m.spacing[0] + 0.5 * (m.dims[0] - 1);
+  const double j = d.y() / m.spacing[1] + 0.5 * (m.dims[1] - 1);
+  EXPECT_NEAR(i, ref.truth.crossing_pixel.x(), 1.0);
+  EXPECT_NEAR(j, ref.truth.crossing_pixel.y(), 1.0);
+  int peak = 0;
+  double mean = 0.0;
+  for (uint8_t g : m.gray) mean += g;
+  mean /= static_cast<double>(m.gray.size());
+  for (int dj = -3; dj <= 3; ++dj) {
+    for (int di = -3; di <= 3; ++di) {
+      const int col = static_cast<int>(std::lround(i)) + di, row = static_cast<int>(std::lround(j)) + dj;
+      if (col >= 0 && col < m.dims[0] && row >= 0 && row < m.dims[1]) {
+        peak = std::max<int>(peak, m.gray[static_cast<size_t>(row) * m.dims[0] + col]);
+      }
+    }
+  }
+  EXPECT_GT(peak, 200);
+  EXPECT_LT(mean, 100.0);
+  // GET_IMAGE "Ultrasound" answers with the newest slice
+  igtl::GetImageMessage::Pointer get = igtl::GetImageMessage::New();
+  get->SetDeviceName("Ultrasound");
+  const std::vector<uint8_t> g = bytes_of(get.GetPointer());
+  c->Send(g.data(), static_cast<int>(g.size()));
+  got = false;
+  Received again;
+  for (int k = 0; k < 1000 && !got && receive(c.GetPointer(), &again); ++k) {
+    got = again.type == "IMAGE" && again.device == "Ultrasound";
+  }
+  ASSERT_TRUE(got);
+  EXPECT_EQ(again.gray, ref.image.gray);
+}
+
+// A client that never reads loses ultrasound frames with the other frames; the simulation's
+// publisher is not held up and the reading client gets the newest slice.
+TEST(IgtlServer, AClientThatNeverReadsDropsUltrasoundFrames) {
+  IgtlServerOptions o;
+  o.max_rate_hz = 0.0;
+  o.queue_frames = 2;
+  o.send_buffer_bytes = 4096;
+  auto server = start_server(o);
+  ASSERT_TRUE(server);
+  Client::Pointer idle = connect(server->port());
+  const int small = 4096;
+  setsockopt(idle->fd(), SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
+  ASSERT_TRUE(eventually([&] { return server->clients().size() == 1; }));
+  auto image = std::make_shared<IgtlImage>();
+  image->name = "Ultrasound";
+  image->dims = {100, 100, 1};
+  image->gray.assign(10000, 7);
+  // each frame holds a 10 kB image: the socket's buffers fill after a few
+  const std::string name = name_of(idle.GetPointer());
+  int k = 0;
+  for (; k < 2000 && stats_of(*server, name).frames_dropped == 0; ++k) {
+    const int64_t before = server->frames_packed();
+    IgtlFrame f = tip_frame(k);
+    f.image = image;
+    server->publish(f);  // never waits for the client
+    ASSERT_TRUE(eventually([&] { return server->frames_packed() > before; }));
+  }
+  const IgtlClientStats st = stats_of(*server, name);
+  EXPECT_GT(st.frames_dropped, 0) << "after " << k << " frames";
+  EXPECT_LT(st.frames_sent, k);
+  EXPECT_TRUE(st.open);  // slow is not malformed
+}
+
+// ---- a GUI scan served: IMAGE "CT" on GET_IMAGE, TRANSFORMs CtToEm and CtToEmReference0 ----
+
+TEST(IgtlServer, ServesAGuiScanOnGetImageWithItsRegistration) {
+  const ScenarioLoad load =
+      load_scenario(std::string(ACUS_SOURCE_DIR) + "/assets/scenarios/default.toml");
+  ASSERT_TRUE(load.ok()) << load.error;
+  Scenario sc = *load.scenario;
+  sc.ct.voxel_size = 0.6e-3;  // fast
+  // a CT frame that is neither the world nor aligned with it
+  sc.ct.frame.linear() = (Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()) *
+                          Eigen::AngleAxisd(-0.1, Eigen::Vector3d::UnitX())).toRotationMatrix();
+  sc.ct.frame.translation() = Eigen::Vector3d(0.004, -0.007, 0.002);
+  std::string error;
+  auto session = Session::create(sc, &error);
+  ASSERT_TRUE(session) << error;
+  session->run_until(0.1);  // a few EM frames: the references are measured
+  IgtlServerOptions o;
+  o.max_rate_hz = 0.0;
+  auto server = start_server(o);
+  ASSERT_TRUE(server);
+  Client::Pointer c = connect(server->port());
+  ASSERT_TRUE(eventually([&] { return server->clients().size() == 1; }));
+  // the GUI's path (app/frame.cpp): a scan job on its worker thread, polled, then serve_ct()
+  CtScanJob job;
+  ASSERT_TRUE(job.start(session->snapshot(), session->scenario(),
+                        measured_references(session->status().devices), "gui"));
+  bool done = false;
+  for (int i = 0; i < 100000 && !done; ++i) {  // a hang guard, not a time limit on the scan
+    done = job.poll();
+    if (!done) std::this_thread::sleep_for(2ms);
+  }
+  ASSERT_TRUE(done);
+  const CtImage& im = *job.image();
+  ASSERT_TRUE(im.volume) << im.error;
+  ASSERT_TRUE(im.registered) << im.error;
+  ASSERT_TRUE(serve_ct(*server, session->scenario(), im));
+  // the volume is pushed once, then sent again on GET_IMAGE
+  auto next_image = [&](Received* m) {
+    for (int i = 0; i < 1000 && receive(c.GetPointer(), m); ++i) {
+      if (m->type == "IMAGE" && m->device == "CT") return true;
+    }
+    return false;
+  };
+  Received pushed, asked;
+  ASSERT_TRUE(next_image(&pushed));
+  igtl::GetImageMessage::Pointer get = igtl::GetImageMessage::New();
+  get->SetDeviceName("CT");
+  const std::vector<uint8_t> g = bytes_of(get.GetPointer());
+  c->Send(g.data(), static_cast<int>(g.size()));
+  ASSERT_TRUE(next_image(&asked));
+  for (const Received* r : {&pushed, &asked}) {
+    EXPECT_EQ(r->dims[0], im.volume->dims.x());
+    EXPECT_EQ(r->dims[1], im.volume->dims.y());
+    EXPECT_EQ(r->dims[2], im.volume->dims.z());
+    EXPECT_NEAR(r->spacing[0], 0.6, 1e-5);
+    EXPECT_TRUE(r->voxels == im.volume->hu);
+  }
+  // the registration with the next frame
+  IgtlPublisher pub;
+  server->publish(pub.frame(session->scenario(), session->snapshot(), session->status()));
+  std::map<std::string, Received> got;
+  Received m;
+  while (got.size() < 3 && receive(c.GetPointer(), &m)) {
+    if (m.type == "TRANSFORM" &&
+        (m.device == "CtToEm" || m.device == "CtToEmReference0" || m.device == "EmReference0")) {
+      got[m.device] = m;
+    }
+  }
+  ASSERT_EQ(got.size(), 3u);
+  const Eigen::Matrix4d ct_to_em = matrix_of(got["CtToEm"]);
+  const Eigen::Matrix4d ct_to_ref0 = matrix_of(got["CtToEmReference0"]);
+  const Eigen::Matrix4d ref0 = matrix_of(got["EmReference0"]);
+  // the markers' true positions (holders on the references' true poses), where the IMAGE puts
+  // them (1000 D p_c with the scanner's true pose) and where the streamed frame has them: the
+  // same point, so each transform is checked against the registration's error
+  double sum_em = 0.0, sum_chain = 0.0, max_em = 0.0, off_identity = 0.0;
+  int n = 0;
+  for (const devices::CtMarkerHolder& h : sc.ct.holders) {
+    for (const Eigen::Vector3d& mk : h.markers) {
+      const Eigen::Vector3d q = to_ras(sc, h.reference * mk);
+      const double e_em = ((ct_to_em * q.homogeneous()).head<3>() - q).norm();
+      sum_em += e_em;
+      max_em = std::max(max_em, e_em);
+      sum_chain += ((ref0 * ct_to_ref0 * q.homogeneous()).head<3>() - q).norm();
+      off_identity = std::max(off_identity, ((ct_to_ref0 * q.homogeneous()).head<3>() - q).norm());
+      ++n;
+    }
+  }
+  ASSERT_EQ(n, 18);
+  const double rms_mm = units::to_mm(im.icp_rms);
+  std::printf("CtToEm: mean %.3f mm, max %.3f mm at the markers; reference chain mean %.3f mm; "
+              "ICP RMS %.3f mm\n", sum_em / n, max_em, sum_chain / n, rms_mm);
+  EXPECT_LT(sum_em / n, rms_mm);  // the estimated chain against the truth, at the markers
+  EXPECT_LT(sum_chain / n, 1.0);  // + the noise of reference 0's measured pose (0.3 mm RMS)
+  EXPECT_GT(off_identity, 5.0);   // CtToEmReference0 alone is far from the identity
+  // the streamed matrices are the functions' (float precision)
+  const Eigen::Matrix4d want = ct_to_em_ras(sc, im);
+  for (int r = 0; r < 3; ++r) {
+    for (int k = 0; k < 4; ++k) EXPECT_NEAR(ct_to_em(r, k), want(r, k), 1e-4) << r << k;
+  }
 }
 
 TEST(IgtlServer, RefusesABadBindAddress) {
