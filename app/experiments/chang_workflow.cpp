@@ -150,6 +150,39 @@ double expected_icp_rms(double sigma, int markers) {
   return sigma * std::sqrt(3.0 - 6.0 / markers);
 }
 
+ChangRegistration chang_register(const std::vector<Eigen::Vector3d>& ct_markers,
+                                 const std::vector<Eigen::Vector3d>& em_markers) {
+  ChangRegistration r;
+  r.icp = guidance::register_ct_to_em(ct_markers, em_markers);
+  if (!r.icp.error.empty()) {
+    r.error = "CT -> EM registration: " + r.icp.error;
+  } else if (!r.icp.converged) {
+    r.error = "CT -> EM registration: ICP did not converge";
+  }
+  return r;
+}
+
+ChangNeedle chang_find_needle(const devices::CtVolume& post_op, const ChangSettings& settings,
+                              double diameter, double bevel_angle,
+                              const Eigen::Vector3d& towards_tip_c) {
+  ChangNeedle out;
+  guidance::NeedleSegmentationParams np;
+  np.threshold = settings.needle_threshold;
+  np.max_points = settings.needle_max_points;
+  out.segmentation = guidance::segment_needle(post_op, np);
+  if (!out.segmentation.error.empty()) {
+    out.error = out.segmentation.error;
+    return out;
+  }
+  guidance::NeedleFitParams fp;
+  // eq. (11): L_b the bevel's slanted length, D the diameter: L_c = sqrt(L_b² − D²)
+  fp.tip_compensation = guidance::tip_compensation(diameter / std::sin(bevel_angle), diameter);
+  fp.fit_length = settings.needle_fit_length;
+  out.fit = guidance::fit_needle(out.segmentation, towards_tip_c, fp);
+  if (!out.fit.error.empty()) out.error = "needle fit: " + out.fit.error;
+  return out;
+}
+
 ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
                                const Eigen::Vector3d& target, const ChangSettings& settings,
                                uint64_t seed, uint64_t holder_seed) {
@@ -211,8 +244,9 @@ ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
   const std::vector<Eigen::Vector3d> em_markers = guidance::markers_in_reference0(ref_mean, layouts);
   out.markers_found = static_cast<int>(ct_markers.size());
   out.markers_expected = static_cast<int>(em_markers.size());
-  const guidance::IcpResult icp = guidance::register_ct_to_em(ct_markers, em_markers);
-  if (!icp.error.empty()) return fail("pre-op CT", "CT -> EM registration: " + icp.error);
+  const ChangRegistration reg_ct = chang_register(ct_markers, em_markers);
+  if (!reg_ct.error.empty()) return fail("pre-op CT", reg_ct.error);
+  const guidance::IcpResult& icp = reg_ct.icp;
   out.icp_rms = icp.rms;
   const Pose T_w_c = icp.transform;
 
@@ -260,23 +294,16 @@ ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
   ct.seed = run_seed(seed, 0, 11);
   const devices::CtScan post = devices::CtScanner(ct).scan(world->truth());
   if (!post.volume) return fail("post-op CT", post.error);
-  guidance::NeedleSegmentationParams np;
-  np.threshold = settings.needle_threshold;
-  np.max_points = settings.needle_max_points;
-  const guidance::NeedleSegmentation needle = guidance::segment_needle(*post.volume, np);
+  const Pose T_c_w = T_w_c.inverse();
+  const Eigen::Vector3d towards_tip_c = rotate(T_c_w * T_sim_w.inverse(), g.axis.normalized());
+  const ChangNeedle found = chang_find_needle(*post.volume, settings, truth.model.needle.outer_diameter,
+                                              truth.model.needle.bevel_angle, towards_tip_c);
+  const guidance::NeedleSegmentation& needle = found.segmentation;
   out.needle_clouds = needle.clouds;
   out.needle_lines = needle.lines;
   out.needle_points = static_cast<int>(needle.points.size());
-  if (!needle.error.empty()) return fail("post-op CT", needle.error);
-  guidance::NeedleFitParams fp;
-  // eq. (11): L_b the bevel's slanted length, D the diameter: L_c = sqrt(L_b² − D²)
-  const double d = truth.model.needle.outer_diameter;
-  fp.tip_compensation = guidance::tip_compensation(d / std::sin(truth.model.needle.bevel_angle), d);
-  fp.fit_length = settings.needle_fit_length;
-  const Pose T_c_w = T_w_c.inverse();
-  const Eigen::Vector3d towards_tip_c = rotate(T_c_w * T_sim_w.inverse(), g.axis.normalized());
-  const guidance::NeedleFit fit = guidance::fit_needle(needle, towards_tip_c, fp);
-  if (!fit.error.empty()) return fail("post-op CT", "needle fit: " + fit.error);
+  if (!found.error.empty()) return fail("post-op CT", found.error);
+  const guidance::NeedleFit& fit = found.fit;
   out.needle_slices = static_cast<int>(fit.centroids.size());
   const Eigen::Vector3d tip_c = fit.tip;
   out.ct_tip_f = T_f_w * (T_w_c * tip_c);

@@ -22,7 +22,10 @@
 
 #include "app/experiment.h"
 #include "app/scenario.h"
+#include "devices/ct_scanner.h"
 #include "guidance/cem_planning.h"
+#include "guidance/ct_needle.h"
+#include "guidance/ct_registration.h"
 #include "sim/core/pose.h"
 
 namespace acus::app::experiments {
@@ -86,6 +89,30 @@ Pose fe_frame(const guidance::DriverGeometry& g);
 /// only as picked in the pre-op CT: expressed in F_c). `truth` is the world (its [devices.ct]
 /// the scanner, its [devices.em_tracker] the tracker), `model` the planner's scenario; EM and CT
 /// noise from `seed`, the CT fault model's marker displacements from `holder_seed`.
+/// Step 2's CT -> EM registration (Fig. 6, eq. (12), seed 003): ICP of the markers segmented
+/// in the pre-op CT onto the holders' markers in F_w. `error` is what the case reports
+/// ("CT -> EM registration: ..."; markers missing or extra, ICP that does not converge or
+/// settles above its RMS limit), "" when the transform is usable.
+struct ChangRegistration {
+  guidance::IcpResult icp;
+  std::string error;
+};
+ChangRegistration chang_register(const std::vector<Eigen::Vector3d>& ct_markers,
+                                 const std::vector<Eigen::Vector3d>& em_markers);
+
+/// Step 5: the needle in the post-op CT (eqs. (10), (11), seed 003): segmentation with the
+/// settings' threshold and size filter, then the fit towards `towards_tip_c` (F_c) with the
+/// tip compensation of a needle of `diameter` and `bevel_angle`. `error` is what the case
+/// reports ("no needle found: ...", "needle fit: ..."), "" when `fit.tip` is the tip.
+struct ChangNeedle {
+  guidance::NeedleSegmentation segmentation;
+  guidance::NeedleFit fit;
+  std::string error;
+};
+ChangNeedle chang_find_needle(const devices::CtVolume& post_op, const ChangSettings& settings,
+                              double diameter, double bevel_angle,
+                              const Eigen::Vector3d& towards_tip_c);
+
 ChangCaseResult run_chang_case(const Scenario& truth, const Scenario& model,
                                const Eigen::Vector3d& target, const ChangSettings& settings,
                                uint64_t seed, uint64_t holder_seed);

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -16,6 +17,7 @@
 
 #include "app/experiments/cem_planning.h"
 #include "app/experiments/truth_world.h"
+#include "devices/ct_scanner.h"
 #include "guidance/ct_registration.h"
 
 namespace acus::app {
@@ -217,6 +219,66 @@ TEST(ChangWorkflow, MissingMarkersStopTheCaseWithAMessage) {
   ASSERT_EQ(experiments::chang_report(*s, small_settings(), cases, "", r), "");
   EXPECT_NE(r.rows[0].note.find("1 of 1 runs failed: pre-op CT"), std::string::npos) << r.rows[0].note;
   EXPECT_FALSE(r.warnings.empty());
+}
+
+// The workflow's failure paths, each from the inputs that cause it (without running a case).
+// ICP that finds no rigid fit: the CT's 18 markers stretched 3x along x against the holders'.
+TEST(ChangWorkflow, IcpThatDoesNotConvergeIsAMessage) {
+  std::vector<Eigen::Vector3d> em, ct, moved;
+  const std::vector<Eigen::Vector3d> layout = devices::default_marker_layout();
+  for (int h = 0; h < 3; ++h) {
+    for (const Eigen::Vector3d& p : layout) em.push_back(p + Eigen::Vector3d(0.06 * h, 0.01 * h, 0));
+  }
+  Pose T = Pose::Identity();
+  T.linear() = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.01, -0.02, 0.03);
+  for (const Eigen::Vector3d& p : em) {
+    ct.push_back(Eigen::Vector3d(3.0 * p.x(), p.y(), p.z()));
+    moved.push_back(T.inverse() * p);  // the same markers, rigidly moved (control)
+  }
+  const experiments::ChangRegistration bad = experiments::chang_register(ct, em);
+  EXPECT_FALSE(bad.icp.converged);
+  EXPECT_EQ(bad.error.rfind("CT -> EM registration: ICP settled at an RMS error of ", 0), 0u)
+      << bad.error;
+  EXPECT_NE(bad.error.find("above the limit of 3.000000 mm"), std::string::npos) << bad.error;
+  // a NaN centre (a corrupt volume's marker) is a message too
+  std::vector<Eigen::Vector3d> nan = moved;
+  nan[4].y() = std::nan("");
+  EXPECT_EQ(experiments::chang_register(nan, em).error,
+            "CT -> EM registration: ICP got a point that is not finite");
+  // control: the rigidly moved markers register exactly
+  const experiments::ChangRegistration ok = experiments::chang_register(moved, em);
+  EXPECT_TRUE(ok.error.empty()) << ok.error;
+  EXPECT_LT(ok.icp.rms, 1e-9);
+  EXPECT_LT((ok.icp.transform.matrix() - T.matrix()).norm(), 1e-9);
+}
+
+// A post-op CT without a needle (a marker-like ball only) and, as the control, one with a
+// straight steel rod: the rod is found, the ball gives the case's message.
+TEST(ChangWorkflow, ANeedleNotFoundInThePostOpCtIsAMessage) {
+  devices::CtVolume v;
+  v.dims = Eigen::Vector3i(24, 24, 60);
+  v.spacing = Eigen::Vector3d::Constant(0.5e-3);
+  v.hu.assign(static_cast<size_t>(24 * 24 * 60), 40);  // soft tissue
+  devices::CtVolume rod = v;
+  for (int k = 8; k < 12; ++k)
+    for (int j = 8; j < 12; ++j)
+      for (int i = 8; i < 12; ++i) v.hu[v.index(i, j, k)] = 20000;  // a ball-like blob
+  for (int k = 10; k < 50; ++k)  // 20 mm of a 1 mm steel rod along +z, its tip at k = 49
+    for (int j = 11; j < 13; ++j)
+      for (int i = 11; i < 13; ++i) rod.hu[rod.index(i, j, k)] = 3000;
+  const experiments::ChangSettings set;
+  const double diameter = 1.27e-3, bevel = 30.0 * 3.14159265358979323846 / 180.0;
+  const experiments::ChangNeedle none =
+      experiments::chang_find_needle(v, set, diameter, bevel, Eigen::Vector3d::UnitZ());
+  EXPECT_EQ(none.error.rfind("no needle found: ", 0), 0u) << none.error;
+  const experiments::ChangNeedle found =
+      experiments::chang_find_needle(rod, set, diameter, bevel, Eigen::Vector3d::UnitZ());
+  ASSERT_TRUE(found.error.empty()) << found.error;
+  // the rod's end voxel centre, plus the tip compensation L_c = D cot 30° (eq. 11) at most
+  const Eigen::Vector3d end(11.5 * 0.5e-3, 11.5 * 0.5e-3, 49 * 0.5e-3);
+  EXPECT_LT((found.fit.tip - end).norm(), diameter * std::sqrt(3.0) + 1e-3)
+      << found.fit.tip.transpose();
 }
 
 }  // namespace

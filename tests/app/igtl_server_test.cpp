@@ -31,6 +31,7 @@
 #include "app/session.h"
 #include "app/sim_runner.h"
 #include "devices/ultrasound.h"
+#include "guidance/ct_segmentation.h"
 #include "sim/core/units.h"
 
 namespace acus::app {
@@ -627,8 +628,9 @@ TEST(IgtlPublisher, RendersTheUltrasoundSliceAtTheProbesRateOnlyWithItsTable) {
 TEST(IgtlServer, StreamsTheUltrasoundSliceAcrossTheTip) {
   auto session = small_session(kUltrasound);
   ASSERT_TRUE(session);
-  while (session->status().insertion_depth < 3e-3 && session->snapshot().time < 5.0) session->step();
-  ASSERT_GE(session->status().insertion_depth, 3e-3);
+  // the tip 8 mm into the 20 mm gel (past the puncture: the plane behind it cuts tissue)
+  while (session->status().insertion_depth < 8e-3 && session->snapshot().time < 10.0) session->step();
+  ASSERT_GE(session->status().insertion_depth, 8e-3);
   auto server = start_server();
   ASSERT_TRUE(server);
   Client::Pointer c = connect(server->port());
@@ -681,7 +683,8 @@ TEST(IgtlServer, StreamsTheUltrasoundSliceAcrossTheTip) {
       }
     }
   }
-  EXPECT_GT(peak, 200);
+  EXPECT_GT(peak, 200) << "mean " << mean << " at " << i << ", " << j << " tip " << tip.transpose()
+                       << " depth " << session->status().insertion_depth;
   EXPECT_LT(mean, 100.0);
   // GET_IMAGE "Ultrasound" answers with the newest slice
   igtl::GetImageMessage::Pointer get = igtl::GetImageMessage::New();
@@ -822,9 +825,34 @@ TEST(IgtlServer, ServesAGuiScanOnGetImageWithItsRegistration) {
   const double rms_mm = units::to_mm(im.icp_rms);
   std::printf("CtToEm: mean %.3f mm, max %.3f mm at the markers; reference chain mean %.3f mm; "
               "ICP RMS %.3f mm\n", sum_em / n, max_em, sum_chain / n, rms_mm);
-  EXPECT_LT(sum_em / n, rms_mm);  // the estimated chain against the truth, at the markers
-  EXPECT_LT(sum_chain / n, 1.0);  // + the noise of reference 0's measured pose (0.3 mm RMS)
+  // against the truth: the registration's error (reference noise 0.3 mm RMS, 0.6 mm voxels)
+  EXPECT_LT(sum_em / n, 1.0);
+  EXPECT_LT(sum_chain / n, 1.0);
   EXPECT_GT(off_identity, 5.0);   // CtToEmReference0 alone is far from the identity
+  // the streamed CtToEm reproduces the registration's residual, eq. (12) of seed 003: the
+  // markers segmented in the CT (their IMAGE RAS) moved by it against the holders' markers on
+  // the measured reference poses (their streamed RAS), nearest pairs
+  guidance::MarkerSegmentationParams sp;
+  sp.diameter = sc.ct.marker_diameter;
+  sp.threshold = static_cast<int>(std::lround(0.7 * sc.ct.marker_hu));
+  const guidance::MarkerSegmentation seg = guidance::segment_markers(*im.volume, sp);
+  ASSERT_EQ(seg.markers.size(), 18u);
+  const std::vector<Pose> refs = measured_references(session->status().devices);
+  std::vector<Eigen::Vector3d> em_ras;
+  for (size_t h = 0; h < sc.ct.holders.size(); ++h) {
+    for (const Eigen::Vector3d& mk : sc.ct.holders[h].markers) em_ras.push_back(to_ras(sc, refs[h] * mk));
+  }
+  double sq = 0.0;
+  for (const guidance::SegmentedMarker& mk : seg.markers) {
+    const Eigen::Vector3d ct_ras(-mk.centre.x() * 1e3, -mk.centre.y() * 1e3, mk.centre.z() * 1e3);
+    const Eigen::Vector3d p = (ct_to_em * ct_ras.homogeneous()).head<3>();
+    double best = 1e300;
+    for (const Eigen::Vector3d& q : em_ras) best = std::min(best, (p - q).squaredNorm());
+    sq += best;
+  }
+  const double residual_mm = std::sqrt(sq / static_cast<double>(seg.markers.size()));
+  std::printf("CtToEm residual over the segmented markers %.4f mm\n", residual_mm);
+  EXPECT_NEAR(residual_mm, rms_mm, 1e-3);
   // the streamed matrices are the functions' (float precision)
   const Eigen::Matrix4d want = ct_to_em_ras(sc, im);
   for (int r = 0; r < 3; ++r) {
