@@ -10,21 +10,14 @@
 #include <sstream>
 #include <string>
 
+#include "tests/app/run_acus.h"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
+using Result = acus::test_support::AcusRun;
+using acus::test_support::slurp;
 
 class Cli : public ::testing::Test {
  protected:
@@ -36,17 +29,7 @@ class Cli : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
 
-  Result run(const std::string& args) {
-    const fs::path out = dir_ / "stdout", err = dir_ / "stderr";
-    const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " +
-                            args + " >'" + out.string() + "' 2>'" + err.string() + "'";
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
-  }
+  Result run(const std::string& args) { return acus::test_support::run_acus(args, dir_); }
 
   fs::path write(const std::string& name, const std::string& text) {
     const fs::path p = dir_ / name;

@@ -13,6 +13,7 @@
 
 #include "app/scenario.h"
 #include "devices/ct_export.h"
+#include "tests/app/run_acus.h"
 
 namespace acus::app {
 namespace {
@@ -92,29 +93,14 @@ TEST(CtScenario, BadKeysNameTheFileLineAndKey) {
   EXPECT_EQ(hu, "y.toml:9: phantom.layers[0].hu must be >= -1000 and <= 30000, got -2000");
 }
 
-struct AcusRun {
-  int code = -1;
-  std::string out, err;
-};
+using test_support::AcusRun;
 
 AcusRun acus(const std::string& args) {
-  const fs::path dir = fs::temp_directory_path();
   // per process: ctest runs the tests of this file in parallel
-  const std::string pid = std::to_string(::getpid());
-  const std::string out = (dir / ("acus_ct_out_" + pid + ".txt")).string(),
-                    err = (dir / ("acus_ct_err_" + pid + ".txt")).string();
-  const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " + args +
-                          " >'" + out + "' 2>'" + err + "'";
-  const int status = std::system(cmd.c_str());
-  AcusRun r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream o(out), e(err);
-  std::stringstream so, se;
-  so << o.rdbuf();
-  se << e.rdbuf();
-  r.out = so.str();
-  r.err = se.str();
-  return r;
+  const fs::path dir =
+      fs::temp_directory_path() / ("acus_ct_run_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  return test_support::run_acus(args, dir);
 }
 
 TEST(CtCommand, WritesANrrdAndADicomSeriesOfTheScenario) {

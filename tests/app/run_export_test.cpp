@@ -18,6 +18,7 @@
 
 #include "app/csv.h"
 #include "app/recording.h"
+#include "tests/app/run_acus.h"
 
 namespace acus::app {
 namespace {
@@ -43,27 +44,14 @@ fs::path temp_dir(const std::string& tag) {
 // ---------------------------------------------------------------------------------------------
 // the command line
 
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
+using Result = test_support::AcusRun;
 
 class DataOut : public ::testing::Test {
  protected:
   void SetUp() override { dir_ = temp_dir("cli"); }
   void TearDown() override { fs::remove_all(dir_); }
 
-  Result run(const std::string& args) {
-    const fs::path out = dir_ / "stdout", err = dir_ / "stderr";
-    const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " +
-                            args + " >'" + out.string() + "' 2>'" + err.string() + "'";
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
-  }
+  Result run(const std::string& args) { return test_support::run_acus(args, dir_); }
   std::string q(const fs::path& p) const { return "'" + p.string() + "'"; }
   fs::path write(const std::string& name, const std::string& text) {
     const fs::path p = dir_ / name;

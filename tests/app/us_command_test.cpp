@@ -15,6 +15,7 @@
 #include "app/experiments/truth_world.h"
 #include "app/scenario.h"
 #include "sim/core/pose.h"
+#include "tests/app/run_acus.h"
 
 namespace acus::app {
 namespace {
@@ -131,29 +132,14 @@ TEST(UsScenario, BadKeysNameTheFileLineAndKey) {
   EXPECT_EQ(e, "y.toml:9: phantom.layers[0].echogenicity must be >= 0 and <= 10, got -1");
 }
 
-struct AcusRun {
-  int code = -1;
-  std::string out, err;
-};
+using test_support::AcusRun;
 
 AcusRun acus(const std::string& args) {
-  const fs::path dir = fs::temp_directory_path();
   // per process: ctest runs the tests of this file in parallel
-  const std::string pid = std::to_string(::getpid());
-  const std::string out = (dir / ("acus_us_out_" + pid + ".txt")).string(),
-                    err = (dir / ("acus_us_err_" + pid + ".txt")).string();
-  const std::string cmd = std::string("cd '") + ACUS_SOURCE_DIR + "' && '" + ACUS_BINARY + "' " +
-                          args + " >'" + out + "' 2>'" + err + "'";
-  const int status = std::system(cmd.c_str());
-  AcusRun r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream o(out), e(err);
-  std::stringstream so, se;
-  so << o.rdbuf();
-  se << e.rdbuf();
-  r.out = so.str();
-  r.err = se.str();
-  return r;
+  const fs::path dir =
+      fs::temp_directory_path() / ("acus_us_run_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  return test_support::run_acus(args, dir);
 }
 
 TEST(UsCommand, RunsAnInsertionPrintsTheDetectionErrorAndWritesThePng) {
