@@ -29,6 +29,8 @@ depth_size_mm = 5
 name = "gel"
 thickness_mm = 20
 young_modulus_kpa = 25
+[procedure]
+insertion_depth_mm = 15
 )", "runner.toml");
   EXPECT_TRUE(load.ok()) << load.error;
   std::string error;
