@@ -122,8 +122,35 @@ std::string apply_igtl(Session& session, const IgtlIncoming& in, std::set<std::s
                   units::to_mm(w.z()));
     return text;
   }
+  std::string tip = session.scenario().igtl_tip_device;
+  std::transform(tip.begin(), tip.end(), tip.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (!tip.empty() && name == tip) {
+    // the tool's z axis is the needle's (as NeedleTip is sent); D R D back to the world
+    const Eigen::Vector3d ras = in.matrix.block<3, 1>(0, 3);
+    const Eigen::Vector3d z_ras = in.matrix.block<3, 1>(0, 2);
+    const Eigen::Vector3d z = session.scenario().ct.frame.linear() * (kLpsToRas * z_ras);
+    if (!(z.norm() > 0.5 && z.norm() < 2.0)) {
+      // a TRANSFORM whose rotation has no usable z column (zero, or scaled): not a tip pose
+      if (ignored->size() < 64 && ignored->insert(in.device + "#axis").second) {
+        char text[200];
+        std::snprintf(text, sizeof text,
+                      "igtl: TRANSFORM '%s' ignored: its rotation's z column (the needle axis) "
+                      "has length %.3g, not 1", in.device.c_str(), z_ras.norm());
+        return text;
+      }
+      return {};
+    }
+    const bool first = session.status().devices.external_tip_samples == 0;
+    session.set_external_tip(point_from_ras(session.scenario(), ras), z, in.device);
+    if (first) return "igtl: TRANSFORM '" + in.device + "' is the tracked needle tip from now on";
+    return {};
+  }
   if (ignored->size() < 64 && ignored->insert(in.device).second) {
-    return "igtl: TRANSFORM '" + in.device + "' ignored (only 'Target' is accepted)";
+    const std::string& tip_name = session.scenario().igtl_tip_device;
+    const std::string accepted =
+        tip_name.empty() ? "only 'Target' is accepted" : "only 'Target' and '" + tip_name + "' are accepted";
+    return "igtl: TRANSFORM '" + in.device + "' ignored (" + accepted + ")";
   }
   return {};
 }

@@ -41,8 +41,13 @@
 // CT -> reference -> tracker with the reference's true pose (the streamed one).
 //
 // Received TRANSFORMs: a device named "Target" (any case) moves the session's target to its
-// translation (Session::set_target, between steps); any other name is ignored with one log
-// line per name.
+// translation (Session::set_target, between steps). A device named as the scenario's
+// [devices.em_tracker] igtl_tip ("NeedleTipToTracker" by default, PLUS's naming; any case) is
+// an external tracker's needle tip: its translation is the tip, its rotation's z column the
+// needle axis (as NeedleTip is sent), in the RAS of the streamed poses; from the first one on
+// it replaces the simulated EM tip in the assistant's measurements (Session::set_external_tip),
+// and when it stops the assistance goes stale. Any other name is ignored with one log line
+// per name.
 
 #include <Eigen/Geometry>
 #include <optional>

@@ -904,9 +904,19 @@ void read_target(const Reader& t, Target& target) {
   t.get_vector<3>("position_mm", target.position, units::kMm, Range::any(), Need::Required);
 }
 
-void read_em_tracker(const Reader& t, devices::EmTrackerParams& em) {
+void read_em_tracker(const Reader& t, devices::EmTrackerParams& em, std::string& igtl_tip) {
   t.allow_only({"rate_hz", "position_noise_mm", "position_noise_rms_mm", "direction_noise_deg",
-                "reference_noise_rms_mm", "dropout_probability", "seed"});
+                "reference_noise_rms_mm", "dropout_probability", "seed", "igtl_tip"});
+  // an OpenIGTLink device name: at most 20 bytes (IGTL_HEADER_NAME_SIZE), printable ASCII
+  if (t.get_string("igtl_tip", igtl_tip, false)) {
+    const bool printable = std::all_of(igtl_tip.begin(), igtl_tip.end(), [](char c) {
+      return c > ' ' && c < 127;
+    });
+    if (igtl_tip.size() > 20 || !printable) {
+      t.fail("igtl_tip", "must be an OpenIGTLink device name: at most 20 printable ASCII "
+                         "characters without spaces (\"\" to ignore an external tracker)");
+    }
+  }
   t.get_number("rate_hz", em.rate, 1.0, Range::above(0).at_most(1000));
   if (t.has("position_noise_mm") && t.has("position_noise_rms_mm")) {
     t.fail("position_noise_rms_mm", "cannot be given with position_noise_mm (both set the tip "
@@ -1268,7 +1278,7 @@ void read_scenario(const Reader& root, Scenario& s) {
   if (const auto t = root.table("assistant")) read_assistant(*t, s.assistant);
   if (const auto devices = root.table("devices")) {
     devices->allow_only({"em_tracker", "force_sensor", "ct", "ultrasound"});
-    if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker);
+    if (const auto t = devices->table("em_tracker")) read_em_tracker(*t, s.em_tracker, s.igtl_tip_device);
     if (const auto t = devices->table("force_sensor")) read_force_sensor(*t, s.force_sensor);
     if (const auto t = devices->table("ct")) read_ct(*t, s.ct, s.em_tracker.references);
     if (const auto t = devices->table("ultrasound")) {

@@ -116,6 +116,9 @@ struct Scenario {
   ProcedureParams procedure;
   std::vector<Target> targets;
   devices::EmTrackerParams em_tracker;
+  std::string igtl_tip_device = "NeedleTipToTracker";  // [devices.em_tracker] igtl_tip: the
+                                    // TRANSFORM name an external tracker's tip arrives under
+                                    // over OpenIGTLink ("" ignores it; app/igtl_session.h)
   devices::ForceSensorParams force_sensor;  // [devices.force_sensor]
   devices::CtScannerParams ct;      // [devices.ct] and each layer's `hu` (issue 8)
   devices::UltrasoundParams ultrasound;  // [devices.ultrasound] and each layer's

@@ -231,6 +231,22 @@ void Session::set_target(const Eigen::Vector3d& target) {
   status_.target_depth = (target - p.entry_point).dot(p.direction.normalized());
 }
 
+void Session::set_external_tip(const Eigen::Vector3d& position, const Eigen::Vector3d& direction,
+                               const std::string& source) {
+  if (external_tip_source_ != source) {
+    status_.log.push_back("the tip is now measured by " + std::string("OpenIGTLink '") + source +
+                          "' (the simulated EM tip no longer reaches the assistant)");
+  }
+  external_tip_source_ = source;
+  devices::EmSample s;
+  s.time = snapshot_.time;  // taken now, between steps
+  s.position = position;
+  s.direction = direction.normalized();
+  external_tip_ = s;
+  ++status_.devices.external_tip_samples;
+  status_.devices.external_tip_time = s.time;
+}
+
 void Session::add_obstacle(const guidance::ObstacleSphere& obstacle) {
   if (added_obstacles_.size() < 64) added_obstacles_.push_back(obstacle);
 }
@@ -536,6 +552,7 @@ void Session::reset_with(std::unique_ptr<guidance::Assistant> assistant) {
   exec_ = Execution{};
   status_.execution = ExecutionView{};
   status_.devices = DevicesView{};
+  external_tip_.reset();  // the external source stays; its poses from before the reset go
   status_.log.push_back("reset");
   if (rig_) {
     std::string error;
@@ -600,6 +617,13 @@ void Session::publish() {
     } else {
       ++dv.em_tip_missing;
     }
+  }
+  if (!external_tip_source_.empty()) {
+    // an external tracker measures the tip (set_external_tip): the simulated sensor's tip
+    // sample is dropped, and the newest external pose is this update's fresh sample
+    em = external_tip_;
+    external_tip_.reset();
+    dv.tip_source = "OpenIGTLink '" + external_tip_source_ + "'";
   }
   if (em) last_tip_ = em;
   if (auto f = force_sensor_->sample(snapshot_)) last_force_ = f;

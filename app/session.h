@@ -69,6 +69,11 @@ struct DevicesView {
                                             // newest OK sample of each
   std::vector<bool> em_reference_seen;      // whether each has had an OK sample yet
   double em_noise_rms = 0.0;                // configured tip noise, 3-D RMS [m]
+  std::string tip_source = "simulated EM";  // what the assistant's tip comes from: the
+                                            // simulated EM sensor, or "OpenIGTLink 'NAME'"
+                                            // (Session::set_external_tip)
+  int64_t external_tip_samples = 0;         // external tip poses taken so far
+  double external_tip_time = -1.0;          // simulated time of the newest one [s]; < 0: none
   double ft_rate = 0.0;                     // force/torque sensor rate [Hz]
   uint64_t ft_samples = 0;                  // readings so far
   uint64_t ft_saturated = 0;                // readings with a clamped axis
@@ -152,6 +157,16 @@ class Session {
   /// OpenIGTLink (app/igtl_session.h); reset() keeps it. The score stays against the
   /// scenario's target.
   void set_target(const Eigen::Vector3d& target);
+  /// A tip pose measured by an external tracker (world frame [m]; `direction` the sensor
+  /// axis), e.g. PLUS's NeedleTipToTracker over OpenIGTLink (app/igtl_session.h), taken
+  /// between steps. From the first one on, the assistant's tip is the external tracker's:
+  /// the simulated EM sensor's tip samples no longer reach it (its 6-DOF references still
+  /// do). A pose counts as measured at the simulation time it is taken and is fresh in the
+  /// next update only; when the poses stop, the tip ages and the assistants mark themselves
+  /// stale as at an EM dropout (never a silent fall-back to the simulated sensor). `source`
+  /// names it in the Devices panel. reset() keeps the external source.
+  void set_external_tip(const Eigen::Vector3d& position, const Eigen::Vector3d& direction,
+                        const std::string& source);
   /// Adds a planning obstacle (e.g. picked on a CT slice) that the assistant gets in its
   /// Measurements::obstacles from the next step on; reset() keeps it. The simulated tissue
   /// has no run-time obstacle (its rigid obstacles are mesh layers built with the model).
@@ -214,6 +229,9 @@ class Session {
   bool entry_accepted_ = false;
   std::optional<Eigen::Vector3d> target_override_;  // set_target()
   std::vector<guidance::ObstacleSphere> added_obstacles_;  // add_obstacle()
+  std::string external_tip_source_;                 // set_external_tip(): "" = simulated EM
+  std::optional<devices::EmSample> external_tip_;   // the newest one not yet given to the
+                                                    // assistant (time: when it was taken)
   std::vector<std::string> warned_;  // assistant warnings already written to the log
   // the execution of one suggestion (assisted / autonomous), in this order: rotation, lateral
   // motion (a turn about `pivot` when set), insertion; then a pause of `settle_until`

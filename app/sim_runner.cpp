@@ -79,10 +79,8 @@ void SimulationRunner::loop() {
       // TRANSFORMs received over OpenIGTLink, applied between steps like the commands
       for (const IgtlIncoming& in : igtl_->take_incoming()) {
         const std::string line = apply_igtl(session_, in, &igtl_ignored_);
-        if (!line.empty()) {
-          session_.log(line);
-          changed = true;
-        }
+        if (!line.empty()) session_.log(line);
+        changed = true;  // e.g. an external tip pose: the Devices panel counts it
       }
     }
     for (const Queued& q : commands) {

@@ -489,6 +489,16 @@ void devices_contents(const UiFrame& f) {
     } else {
       row_missing("  frames", "none yet");
     }
+    if (d.tip_source != DevicesView{}.tip_source) {
+      // an external tracker over OpenIGTLink measures the tip (app/igtl_session.h)
+      row("tip source", "%s", d.tip_source.c_str());
+      if (d.external_tip_time >= 0.0) {
+        row("  poses", "%lld, last %.0f ms ago", static_cast<long long>(d.external_tip_samples),
+            1e3 * std::max(0.0, f.status->time - d.external_tip_time));
+      } else {
+        row_missing("  poses", "none since the reset");
+      }
+    }
     row("force sensor", "%.0f Hz, %llu readings", d.ft_rate,
         static_cast<unsigned long long>(d.ft_samples));
     if (d.has_ft) {

@@ -1,6 +1,7 @@
 #include "guidance/straight_line.h"
 
 #include <cmath>
+#include <string>
 
 namespace acus::guidance {
 
@@ -18,6 +19,12 @@ Assistance StraightLineAssistant::update(const Measurements& m) {
   Assistance a;
   if (!m.tip) return a;
   a.valid = true;
+  if (m.tip_age > stale_after_) {
+    // the line is still drawn from the last tip, but flagged: nothing steers on it
+    a.stale = true;
+    a.warnings.push_back("tip measurement is " + std::to_string(static_cast<int>(m.tip_age * 1e3)) +
+                         " ms old: the prediction is stale");
+  }
   const Eigen::Vector3d axis = m.insertion_direction.normalized();
   const Eigen::Vector3d tip = m.tip->position;
   const Eigen::Vector3d dir = m.tip->direction.normalized();

@@ -9,13 +9,17 @@ namespace acus::guidance {
 /// Straight-line tip prediction from the tracked tip pose.
 class StraightLineAssistant final : public Assistant {
  public:
-  /// `path_step` is the spacing of predicted path points [m].
-  explicit StraightLineAssistant(double path_step = 0.002) : path_step_(path_step) {}
+  /// `path_step` is the spacing of predicted path points [m]; a tip measurement older than
+  /// `stale_after` [s] marks the prediction stale (a tracker dropout, an external tracker
+  /// that stopped sending).
+  explicit StraightLineAssistant(double path_step = 0.002, double stale_after = 0.25)
+      : path_step_(path_step), stale_after_(stale_after) {}
   const char* name() const override { return "straight-line"; }
   Assistance update(const Measurements& m) override;
 
  private:
   double path_step_;
+  double stale_after_;
 };
 
 /// Point where the line (p, d) crosses the plane through `target` normal to `axis`; nullopt

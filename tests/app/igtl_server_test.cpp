@@ -508,6 +508,110 @@ TEST(IgtlServer, ATransformNamedTargetMovesTheSessionsTarget) {
   runner.post_igtl(nullptr);
 }
 
+// A TRANSFORM with a rotation about RAS x by `angle` (its z column is the tool's axis).
+std::vector<uint8_t> tilted_transform_bytes(const std::string& device, float x, float y, float z,
+                                            double angle) {
+  igtl::TransformMessage::Pointer m = igtl::TransformMessage::New();
+  m->SetDeviceName(device.c_str());
+  igtl::Matrix4x4 mat;
+  igtl::IdentityMatrix(mat);
+  mat[1][1] = static_cast<float>(std::cos(angle));
+  mat[1][2] = static_cast<float>(-std::sin(angle));
+  mat[2][1] = static_cast<float>(std::sin(angle));
+  mat[2][2] = static_cast<float>(std::cos(angle));
+  mat[0][3] = x;
+  mat[1][3] = y;
+  mat[2][3] = z;
+  m->SetMatrix(mat);
+  return bytes_of(m.GetPointer());
+}
+
+TEST(IgtlServer, AnExternalTrackersTipReplacesTheSimulatedOneAndGoesStaleWhenItStops) {
+  auto session = small_session();  // the straight-line assistant (stale after 0.25 s)
+  IgtlServerOptions o;
+  o.max_rate_hz = 0.0;
+  std::shared_ptr<IgtlServer> server = start_server(o);
+  ASSERT_TRUE(server);
+  SimulationRunner runner(*session, /*running=*/false, Pacing::AsFastAsPossible);
+  runner.post_igtl(server);
+  Client::Pointer c = connect(server->port());
+  ASSERT_TRUE(eventually([&] { return server->clients().size() == 1; }));
+  auto published = [&](auto pred) {
+    return eventually([&] {
+      runner.update();
+      return pred(runner.latest());
+    });
+  };
+  // PLUS's name for a tracked needle tip, 3 mm beside the simulated needle's axis: RAS (-1, -5,
+  // 17) mm is world (1, 5, 17) mm with the identity CT frame; the tool's z axis turned about
+  // RAS x by 170 deg is the world direction D (0, -sin a, cos a) = (0, sin a, cos a)
+  const double a = 170.0 * M_PI / 180.0;
+  const Eigen::Vector3d dir(0.0, std::sin(a), std::cos(a));
+  const std::vector<uint8_t> t = tilted_transform_bytes("NeedleTipToTracker", -1, -5, 17, a);
+  c->Send(t.data(), static_cast<int>(t.size()));
+  ASSERT_TRUE(published([](const Published& p) { return p.status.devices.external_tip_samples == 1; }));
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(published([](const Published& p) { return p.snapshot.step == 1; }));
+  {
+    const SessionStatus& st = runner.latest().status;
+    EXPECT_EQ(st.devices.tip_source, "OpenIGTLink 'NeedleTipToTracker'");
+    ASSERT_TRUE(st.em_tip);
+    EXPECT_LT((*st.em_tip - Eigen::Vector3d(1e-3, 5e-3, 17e-3)).norm(), 1e-9);
+    // the simulated needle is elsewhere: the assistant really measured the external tip
+    EXPECT_GT((*st.em_tip - runner.latest().snapshot.needle_tip).norm(), 2e-3);
+    ASSERT_TRUE(st.assistance.valid);
+    EXPECT_FALSE(st.assistance.stale);
+    ASSERT_GE(st.assistance.predicted_path.size(), 2u);
+    EXPECT_LT((st.assistance.predicted_path.front() - *st.em_tip).norm(), 1e-12);
+    const Eigen::Vector3d along =
+        (st.assistance.predicted_path[1] - st.assistance.predicted_path[0]).normalized();
+    EXPECT_LT((along - dir).norm(), 1e-6);
+    bool logged = false;
+    for (const std::string& l : st.log) logged |= l.find("is the tracked needle tip") != std::string::npos;
+    EXPECT_TRUE(logged);
+  }
+  // the tracker stops: 0.3 s later the tip is 0.3 s old and the assistance stale
+  for (int i = 0; i < 30; ++i) runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(published([](const Published& p) { return p.snapshot.step == 31; }));
+  {
+    const SessionStatus& st = runner.latest().status;
+    EXPECT_TRUE(st.assistance.stale);
+    ASSERT_TRUE(st.em_tip);  // the old external pose, not the simulated sensor's
+    EXPECT_LT((*st.em_tip - Eigen::Vector3d(1e-3, 5e-3, 17e-3)).norm(), 1e-9);
+  }
+  // it resumes: fresh again
+  const std::vector<uint8_t> t2 = tilted_transform_bytes("NeedleTipToTracker", -1, -5, 16, a);
+  c->Send(t2.data(), static_cast<int>(t2.size()));
+  ASSERT_TRUE(published([](const Published& p) { return p.status.devices.external_tip_samples == 2; }));
+  runner.post(RunnerCommand::Step);
+  ASSERT_TRUE(published([](const Published& p) { return p.snapshot.step == 32; }));
+  const SessionStatus& st = runner.latest().status;
+  EXPECT_FALSE(st.assistance.stale);
+  ASSERT_TRUE(st.em_tip);
+  EXPECT_LT((*st.em_tip - Eigen::Vector3d(1e-3, 5e-3, 16e-3)).norm(), 1e-9);
+  runner.post_igtl(nullptr);
+}
+
+TEST(IgtlServer, AnExternalTipWithoutAUsableAxisIsIgnoredWithALogLine) {
+  auto session = small_session();
+  IgtlIncoming in;
+  in.kind = IgtlIncoming::Kind::Transform;
+  in.device = "needletiptotracker";  // any case
+  in.matrix = Eigen::Matrix4d::Identity();
+  in.matrix.block<3, 1>(0, 2).setZero();  // no z column
+  std::set<std::string> ignored;
+  const std::string line = apply_igtl(*session, in, &ignored);
+  EXPECT_NE(line.find("z column"), std::string::npos) << line;
+  EXPECT_EQ(session->status().devices.external_tip_samples, 0);
+  EXPECT_EQ(apply_igtl(*session, in, &ignored), "");  // logged once
+  // a scenario that names no external tip ignores it like any other name
+  auto plain = small_session("[devices.em_tracker]\nigtl_tip = \"\"\n");
+  in.matrix = Eigen::Matrix4d::Identity();
+  const std::string other = apply_igtl(*plain, in, &ignored);
+  EXPECT_NE(other.find("ignored (only 'Target' is accepted)"), std::string::npos) << other;
+  EXPECT_EQ(plain->status().devices.external_tip_samples, 0);
+}
+
 TEST(IgtlServer, SendsTheImageWithItsCentreAndAnswersGetImage) {
   auto server = start_server();
   ASSERT_TRUE(server);

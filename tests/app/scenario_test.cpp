@@ -221,6 +221,7 @@ seed = 3
   EXPECT_DOUBLE_EQ(s.em_tracker.position_noise, 0.6e-3 / std::sqrt(3.0));
   EXPECT_DOUBLE_EQ(s.em_tracker.reference_position_noise, 0.3e-3 / std::sqrt(3.0));
   EXPECT_DOUBLE_EQ(s.em_tracker.dropout_probability, 0.1);
+  EXPECT_EQ(s.igtl_tip_device, "NeedleTipToTracker");  // the default: PLUS's naming
   const devices::ForceSensorParams& f = s.force_sensor;
   EXPECT_DOUBLE_EQ(f.rate, 500.0);
   EXPECT_DOUBLE_EQ(f.force_noise, 0.01);
@@ -490,6 +491,10 @@ INSTANTIATE_TEST_SUITE_P(
                 "position_noise_mm (both set the tip noise: per coordinate, or as the 3-D RMS)"},
         BadCase{"EmDropoutAboveOne", kBase + "[devices.em_tracker]\ndropout_probability = 1.5\n",
                 "x.toml:10: devices.em_tracker.dropout_probability must be >= 0 and <= 1, got 1.5"},
+        BadCase{"IgtlTipNameTooLong",
+                kBase + "[devices.em_tracker]\nigtl_tip = \"AVeryLongNeedleTipToTracker\"\n",
+                "x.toml:10: devices.em_tracker.igtl_tip must be an OpenIGTLink device name: at most "
+                "20 printable ASCII characters without spaces (\"\" to ignore an external tracker)"},
         BadCase{"ForceSensorNegativeNoise", kBase + "[devices.force_sensor]\nforce_noise_n = -1\n",
                 "x.toml:10: devices.force_sensor.force_noise_n must be >= 0 and <= 100, got -1"},
         BadCase{"ForceSensorZeroDriftTime", kBase + "[devices.force_sensor]\ndrift_time_s = 0\n",

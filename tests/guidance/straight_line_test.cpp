@@ -54,5 +54,18 @@ TEST(StraightLine, TipPastTheTargetIsFlagged) {
   ASSERT_FALSE(r.warnings.empty());
 }
 
+TEST(StraightLine, AnOldTipMarksThePredictionStale) {
+  StraightLineAssistant a(0.001, 0.25);
+  Measurements m = tilted(0.05);
+  m.tip_age = 0.24;
+  EXPECT_FALSE(a.update(m).stale);
+  m.tip_age = 0.26;
+  const Assistance r = a.update(m);
+  EXPECT_TRUE(r.valid);
+  EXPECT_TRUE(r.stale);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings.front().find("260 ms old"), std::string::npos) << r.warnings.front();
+}
+
 }  // namespace
 }  // namespace acus::guidance
