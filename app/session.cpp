@@ -82,6 +82,7 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
     return nullptr;
   }
   s->status_.assistant_method = scenario.assistant.method;
+  s->make_tip_source();
   s->manual_base_ = start;
   const std::string& drive = scenario.assistant.drive;
   if (drive == "scripted") s->status_.mode = DriveMode::Scripted;
@@ -98,6 +99,19 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
                            " surface triangles");
   s->publish();
   return s;
+}
+
+// The assistant's tip comes from the simulated EM tracker, except for seed 004's method with
+// [moreira] tracker = "ultrasound": then from the probe's tip detection, as in its experiment
+// (guidance::UsTipSource; the probe from [devices.ultrasound], or its defaults).
+void Session::make_tip_source() {
+  us_tip_.reset();
+  if (status_.assistant_method != "moreira-curvature" || scenario_.moreira.tracker != "ultrasound") {
+    return;
+  }
+  guidance::UsTipDetectionParams detection;
+  detection.needle_diameter = scenario_.model.needle.outer_diameter;
+  us_tip_ = std::make_unique<guidance::UsTipSource>(scenario_.ultrasound, detection);
 }
 
 bool Session::make_rig(std::string* error) {
@@ -361,6 +375,7 @@ void Session::use_assistant(std::unique_ptr<guidance::Assistant> assistant,
                             const std::string& name) {
   assistant_ = std::move(assistant);
   status_.assistant_method = name;
+  make_tip_source();
   exec_ = Execution{};
 }
 
@@ -544,6 +559,7 @@ void Session::reset_with(std::unique_ptr<guidance::Assistant> assistant) {
     assistant_ = std::move(assistant);
     status_.assistant_method = scenario_.assistant.method;
   }
+  make_tip_source();
   last_tip_.reset();
   last_force_.reset();
   entry_ = scenario_.procedure.entry_point;
@@ -617,6 +633,16 @@ void Session::publish() {
     } else {
       ++dv.em_tip_missing;
     }
+  }
+  if (us_tip_ && external_tip_source_.empty()) {
+    // seed 004's tip tracking: the probe's detection replaces the EM tip (its references stay)
+    em = us_tip_->sample(snapshot_, snapshot_.needle_base, sim_->model().needle.length,
+                         scenario_.procedure.direction.normalized());
+    const guidance::UsTipErrorStats& e = us_tip_->errors();
+    dv.tip_source = "ultrasound (tip detection)";
+    dv.us_frames = e.frames;
+    dv.us_found = e.found;
+    dv.us_error_mean = e.mean();
   }
   if (!external_tip_source_.empty()) {
     // an external tracker measures the tip (set_external_tip): the simulated sensor's tip

@@ -14,6 +14,7 @@
 #include "app/score.h"
 #include "app/teleop_rig.h"
 #include "devices/em_tracker.h"
+#include "guidance/us_tip_detection.h"
 #include "guidance/assistant.h"
 #include "sim/simulation.h"
 #include "sim/snapshot.h"
@@ -72,6 +73,10 @@ struct DevicesView {
   std::string tip_source = "simulated EM";  // what the assistant's tip comes from: the
                                             // simulated EM sensor, or "OpenIGTLink 'NAME'"
                                             // (Session::set_external_tip)
+  int64_t us_frames = 0;                    // ultrasound tip source: frames so far, of
+  int64_t us_found = 0;                     // which the tip was detected in
+  double us_error_mean = 0.0;               // mean detection error against the truth [m]
+                                            // (a debug figure: the assistant never sees it)
   int64_t external_tip_samples = 0;         // external tip poses taken so far
   double external_tip_time = -1.0;          // simulated time of the newest one [s]; < 0: none
   double ft_rate = 0.0;                     // force/torque sensor rate [Hz]
@@ -212,6 +217,7 @@ class Session {
   bool latch(const guidance::Assistance& a);
   guidance::Measurements measurements(const std::optional<devices::EmSample>& fresh) const;
   bool make_rig(std::string* error);
+  void make_tip_source();
   void start_device_thread();
   void note_unreachable(const Pose& want);
   void publish_devices();
@@ -229,6 +235,8 @@ class Session {
   bool entry_accepted_ = false;
   std::optional<Eigen::Vector3d> target_override_;  // set_target()
   std::vector<guidance::ObstacleSphere> added_obstacles_;  // add_obstacle()
+  std::unique_ptr<guidance::UsTipSource> us_tip_;  // moreira-curvature with [moreira] tracker
+                                                   // = "ultrasound": the tip from the probe
   std::string external_tip_source_;                 // set_external_tip(): "" = simulated EM
   std::optional<devices::EmSample> external_tip_;   // the newest one not yet given to the
                                                     // assistant (time: when it was taken)

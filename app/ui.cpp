@@ -490,12 +490,17 @@ void devices_contents(const UiFrame& f) {
       row_missing("  frames", "none yet");
     }
     if (d.tip_source != DevicesView{}.tip_source) {
-      // an external tracker over OpenIGTLink measures the tip (app/igtl_session.h)
+      // the ultrasound probe's detection, or an external tracker over OpenIGTLink
+      // (app/igtl_session.h), measures the tip
       row("tip source", "%s", d.tip_source.c_str());
-      if (d.external_tip_time >= 0.0) {
+      if (d.us_frames > 0) {
+        row("  frames", "%lld, tip found in %lld", static_cast<long long>(d.us_frames),
+            static_cast<long long>(d.us_found));
+        row("  error (truth)", "%.2f mm mean", units::to_mm(d.us_error_mean));
+      } else if (d.external_tip_time >= 0.0) {
         row("  poses", "%lld, last %.0f ms ago", static_cast<long long>(d.external_tip_samples),
             1e3 * std::max(0.0, f.status->time - d.external_tip_time));
-      } else {
+      } else if (d.tip_source.rfind("OpenIGTLink", 0) == 0) {
         row_missing("  poses", "none since the reset");
       }
     }

@@ -132,4 +132,31 @@ std::optional<devices::EmSample> UsTipTracker::update(const UsTipDetection& d,
   return s;
 }
 
+UsTipSource::UsTipSource(const devices::UltrasoundParams& probe,
+                         const UsTipDetectionParams& detection)
+    : probe_(std::make_unique<devices::UltrasoundProbe>(probe)), detection_(detection) {}
+UsTipSource::~UsTipSource() = default;
+UsTipSource::UsTipSource(UsTipSource&&) noexcept = default;
+UsTipSource& UsTipSource::operator=(UsTipSource&&) noexcept = default;
+
+std::optional<devices::EmSample> UsTipSource::sample(const sim::Snapshot& snap, const Pose& base,
+                                                     double needle_length,
+                                                     const Eigen::Vector3d& axis) {
+  const std::optional<devices::UltrasoundFrame> f = probe_->sample(snap);
+  if (!f) return std::nullopt;
+  const UsTipDetection d = detect_us_tip(*f, detection_);
+  errors_.add(d, f->truth.tip);
+  if (std::optional<devices::EmSample> t = tracker_.update(d, axis)) {
+    seen_ = true;
+    return t;
+  }
+  if (seen_) return std::nullopt;
+  // not in the image yet: the robot's kinematics (a straight needle along the base's z)
+  devices::EmSample k;
+  k.time = f->time;
+  k.position = base * Eigen::Vector3d(0.0, 0.0, needle_length);
+  k.direction = base.linear().col(2);
+  return k;
+}
+
 }  // namespace acus::guidance

@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -89,6 +90,38 @@ class UsTipTracker {
   int window_;
   double min_span_;                     // [m]
   std::deque<Eigen::Vector3d> recent_;  // last detected tips, oldest first [m]
+};
+
+/// A method's tip from the simulated ultrasound (issue 8; seed 004's tip tracking): the probe's
+/// frames at its rate (simulated time), the tip detected in each (detect_us_tip), its direction
+/// from the recent detections (UsTipTracker), and the detection errors against the truth. Until
+/// the first detection (the needle outside the tissue is not imaged) the tip is the robot's
+/// kinematic one: base × (0, 0, needle length), a straight needle along the base's z axis.
+/// After it, a frame without a detection gives no new sample (the method sees the tip age
+/// grow, as at an EM dropout). Used by the experiments' truth world and by the app's session.
+class UsTipSource {
+ public:
+  UsTipSource(const devices::UltrasoundParams& probe, const UsTipDetectionParams& detection);
+  ~UsTipSource();
+  UsTipSource(UsTipSource&&) noexcept;
+  UsTipSource& operator=(UsTipSource&&) noexcept;
+
+  /// After each step: a tip sample when a frame was due and gave one (or the kinematic tip
+  /// before the first detection), else nullopt. `base`: the robot's needle base pose;
+  /// `needle_length` [m]; `axis`: the insertion axis (unit).
+  std::optional<devices::EmSample> sample(const sim::Snapshot& snap, const Pose& base,
+                                          double needle_length, const Eigen::Vector3d& axis);
+  /// The detection errors against the truth so far.
+  const UsTipErrorStats& errors() const { return errors_; }
+  /// True once the needle has been detected in a frame.
+  bool seen() const { return seen_; }
+
+ private:
+  std::unique_ptr<devices::UltrasoundProbe> probe_;
+  UsTipDetectionParams detection_;
+  UsTipTracker tracker_;
+  UsTipErrorStats errors_;
+  bool seen_ = false;
 };
 
 }  // namespace acus::guidance

@@ -70,11 +70,7 @@ bool TruthWorld::step(const Pose& base) {
 
 void TruthWorld::use_ultrasound(const devices::UltrasoundParams& probe,
                                 const guidance::UsTipDetectionParams& detection) {
-  us_probe_ = std::make_unique<devices::UltrasoundProbe>(probe);
-  us_detection_ = detection;
-  us_tracker_ = guidance::UsTipTracker();
-  us_errors_ = guidance::UsTipErrorStats();
-  us_seen_ = false;
+  us_ = std::make_unique<guidance::UsTipSource>(probe, detection);
   tip_.reset();
   sample();
 }
@@ -83,24 +79,11 @@ void TruthWorld::sample() {
   sim_->fill_snapshot(snapshot_);
   tip_fresh_ = false;
   em_frame_fresh_ = false;
-  if (us_probe_) {
-    if (auto f = us_probe_->sample(snapshot_)) {
-      const guidance::UsTipDetection d = guidance::detect_us_tip(*f, us_detection_);
-      us_errors_.add(d, f->truth.tip);
-      const Eigen::Vector3d axis = scenario_.procedure.direction.normalized();
-      if (auto t = us_tracker_.update(d, axis)) {
-        tip_ = t;
-        tip_fresh_ = true;
-        us_seen_ = true;
-      } else if (!us_seen_) {
-        // not in the image yet: the robot's kinematics (a straight needle along the base's z)
-        devices::EmSample k;
-        k.time = f->time;
-        k.position = base_ * Eigen::Vector3d(0.0, 0.0, sim_->model().needle.length);
-        k.direction = base_.linear().col(2);
-        tip_ = k;
-        tip_fresh_ = true;
-      }
+  if (us_) {
+    const Eigen::Vector3d axis = scenario_.procedure.direction.normalized();
+    if (auto t = us_->sample(snapshot_, base_, sim_->model().needle.length, axis)) {
+      tip_ = t;
+      tip_fresh_ = true;
     }
   } else if (auto f = tracker_->sample_frame(snapshot_)) {
     // the same draws as EmTracker::sample(), which keeps only an OK tip

@@ -55,7 +55,7 @@ class TruthWorld {
                       const guidance::UsTipDetectionParams& detection);
   /// The detection errors against the truth so far; null without use_ultrasound().
   const guidance::UsTipErrorStats* ultrasound_errors() const {
-    return us_probe_ ? &us_errors_ : nullptr;
+    return us_ ? &us_->errors() : nullptr;
   }
 
   /// One FE step with the needle base commanded to `base`; false once the simulation has
@@ -94,12 +94,7 @@ class TruthWorld {
   std::optional<devices::EmFrame> em_frame_;
   bool em_frame_fresh_ = false;
   std::optional<devices::FtSample> force_;
-  // the ultrasound tip source (use_ultrasound)
-  std::unique_ptr<devices::UltrasoundProbe> us_probe_;
-  guidance::UsTipDetectionParams us_detection_;
-  guidance::UsTipTracker us_tracker_;
-  guidance::UsTipErrorStats us_errors_;
-  bool us_seen_ = false;  // a detection has been made
+  std::unique_ptr<guidance::UsTipSource> us_;  // the ultrasound tip source (use_ultrasound)
 };
 
 }  // namespace acus::app::experiments

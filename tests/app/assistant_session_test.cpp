@@ -262,6 +262,41 @@ TEST(DevicesView, CountsTheTrackerFramesAndTheForceReadings) {
   EXPECT_NEAR(d.ft.world_time, session->snapshot().time, 1e-12);
 }
 
+// seed 004's method with [moreira] tracker = "ultrasound" takes its tip from the probe's
+// detection, as in its experiment: with the EM tip always missing (dropout 1) it still tracks
+TEST(DevicesView, MoreiraWithTheUltrasoundTrackerTakesTheProbesTip) {
+  const std::string no_em = "[devices.em_tracker]\ndropout_probability = 1\n"
+                            "[assistant]\nmethod = \"moreira-curvature\"\n";
+  std::string error;
+  auto em = Session::create(small(no_em), &error);
+  ASSERT_TRUE(em) << error;
+  em->run_until(2.0);
+  EXPECT_FALSE(em->status().em_tip);  // the control: no EM tip ever
+  EXPECT_EQ(em->status().devices.tip_source, "simulated EM");
+
+  auto us = Session::create(small(no_em + "[moreira]\nmodel_layer_top_mm = [0, 10]\n"
+                                            "model_young_modulus_kpa = [25, 60]\ntracker = \"ultrasound\"\n"), &error);
+  ASSERT_TRUE(us) << error;
+  us->run_until(3.0);
+  const SessionStatus& st = us->status();
+  EXPECT_EQ(st.devices.tip_source, "ultrasound (tip detection)");
+  // 25 Hz frames from t = 0 to 3 s
+  EXPECT_EQ(st.devices.us_frames, 76);
+  // 2 mm standoff at 5 mm/s: in the tissue (imaged) from 0.4 s on, give or take the lag
+  EXPECT_GT(st.devices.us_found, 55);
+  // the detector errs by up to 2.7 mm in the first 3 mm under the surface (acus us on this
+  // phantom: mean 1.68 mm at 1 s, 0.55 mm at 3 s), then by about 0.1 mm
+  EXPECT_LT(st.devices.us_error_mean, 1e-3);
+  ASSERT_TRUE(st.em_tip);
+  EXPECT_LT((*st.em_tip - us->snapshot().needle_tip).norm(), 0.5e-3);
+  EXPECT_TRUE(st.assistance.valid);
+  // picking another method goes back to the EM tracker
+  ASSERT_TRUE(us->set_assistant("straight-line", &error)) << error;
+  us->run_until(0.5);
+  EXPECT_EQ(us->status().devices.tip_source, "simulated EM");
+  EXPECT_FALSE(us->status().em_tip);
+}
+
 // cem-planning plans on a worker thread: the session keeps stepping, the assistance says it is
 // planning, then the plan and the tracker's suggestion appear
 TEST(Assistants, CemPlanningPlansInTheBackgroundThenTracks) {
