@@ -101,8 +101,9 @@ Curve insert_wire(double e_pa, double roll, double gain) {
 double seed004_radius(double e_pa) { return 1e-3 * (17900.0 * std::pow(e_pa, -0.49) + 25.98); }
 
 // The calibration (gain 35, InteractionParams' default) and its check: within 25% of eq. 4 at
-// both stiffnesses (the gain was fitted to balance the two errors, -> about ±8%)
-TEST(NeedleBevel, WireBendsWithTheRadiusOfSeed004AndRollFlipsThePlane) {
+// both stiffnesses (the gain was fitted to balance the two errors, -> about ±8%). The four
+// insertions are three tests so that ctest runs them side by side.
+TEST(NeedleBevel, WireBendsWithTheRadiusOfSeed004) {
   const double gain = InteractionParams{}.bevel_steering;
   const Curve soft = insert_wire(25e3, 0.0, gain);
   const Curve stiff = insert_wire(90e3, 0.0, gain);
@@ -111,12 +112,20 @@ TEST(NeedleBevel, WireBendsWithTheRadiusOfSeed004AndRollFlipsThePlane) {
   EXPECT_LT(stiff.radius, soft.radius) << "stiffer gelatin, tighter curve";
   // towards the bevel's point: the tip frame's +x at roll 0
   EXPECT_GT(soft.deflection, 0.004);
-  const Curve flipped = insert_wire(25e3, 3.14159265358979, gain);
+}
+
+TEST(NeedleBevel, RollOf180DegreesFlipsTheBendingPlane) {
+  // the same insertion as the 25 kPa one above, the needle turned half a turn: the same
+  // radius (eq. 4) on the other side (the bevel's point now along -x)
+  const Curve flipped = insert_wire(25e3, 3.14159265358979, InteractionParams{}.bevel_steering);
   EXPECT_LT(flipped.deflection, -0.004) << "180 degrees of roll bends the other way";
-  EXPECT_NEAR(flipped.deflection, -soft.deflection, 0.2 * soft.deflection);
-  // no bevel steering: straight
+  EXPECT_NEAR(flipped.radius / seed004_radius(25e3), 1.0, 0.25) << flipped.radius;
+}
+
+TEST(NeedleBevel, WithoutBevelSteeringTheWireGoesStraight) {
+  // a tenth of the 4 mm the steered wire must at least reach (above)
   const Curve straight = insert_wire(25e3, 0.0, 0.0);
-  EXPECT_LT(std::abs(straight.deflection), 0.1 * soft.deflection);
+  EXPECT_LT(std::abs(straight.deflection), 0.1 * 0.004);
 }
 
 }  // namespace
