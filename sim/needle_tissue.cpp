@@ -444,47 +444,44 @@ void NeedleTissue::define(State& s) {
     const Eigen::Vector3d seg_lo = is.last_tip.cwiseMin(tip.position).array() - 1e-3;
     const Eigen::Vector3d seg_hi = is.last_tip.cwiseMax(tip.position).array() + 1e-3;
     const bool near = (seg_lo.array() <= hi.array()).all() && (seg_hi.array() >= lo.array()).all();
-    if (!near) {
-      m.rep.cd_seconds = since(t0);
-      m.rep.rows = 0;
-      m.rep.points = 0;
-      m.dfree.resize(0);
-      m.applied.resize(0);
-      m.lambda.resize(0);
-      return;
-    }
-    m.surface.update(s.x);
-    const Eigen::Vector3d a = is.last_tip - 1e-4 * tip.tangent;
-    const Eigen::Vector3d b = tip.position + 1e-5 * tip.tangent;
-    const std::optional<SurfaceHit> hit = m.surface.first_hit(a, b);
-    std::optional<ElementHit> in;
-    if (!hit) {
-      // already inside without crossing the surface this step (started inside, or came back
-      // into its own track): cutting along the existing path
-      m.locator.update(s.x);
-      in = m.locator.locate(tip.position, 1e-9);
-    }
-    if (in) {
-      is.phase = TipPhase::Inside;
-      is.anchor = m.make_point(is, s.x, in->element, in->bary, m.model.interaction.load_radius);
-      is.anchor_layer = m.model.mesh.tet_layer[in->element];
-      is.anchor_triangle = -1;
-      is.anchor_advance = 0.0;
-      is.tip_force.setZero();
-      is.punctured[is.anchor_layer] = 1;
-    } else if (hit && hit->normal.dot(tip.tangent) < 0.0) {
-      const SurfaceTriangle& st = m.model.surface[hit->triangle];
-      Eigen::Vector4d bary = Eigen::Vector4d::Zero();
-      for (int j = 0; j < 3; ++j) bary[m.tri_local[hit->triangle][j]] = hit->bary[j];
-      is.phase = TipPhase::Contact;
-      is.anchor = m.make_point(is, s.x, st.tet, bary, m.model.interaction.contact_radius);
-      is.anchor_layer = m.model.mesh.tet_layer[st.tet];
-      is.anchor_triangle = hit->triangle;
-      is.anchor_advance = 0.0;
-      is.tip_force.setZero();
-      is.events.push_back({s.time + m.model.solver.time_step, "contact", is.anchor_layer,
-                           m.model.layers[is.anchor_layer].name, tip_depth(m.model, tip.position),
-                           m.rest_depth(is.anchor), false});
+    // only the entry detection waits for the tip to come near: a tip that left through the far
+    // side is outside with the shaft still in the tissue, and its sliding points (below) must
+    // keep holding it (skipping them left their predicted loads on the needle unbalanced in
+    // the free motion, and the needle flew off)
+    if (near) {
+      m.surface.update(s.x);
+      const Eigen::Vector3d a = is.last_tip - 1e-4 * tip.tangent;
+      const Eigen::Vector3d b = tip.position + 1e-5 * tip.tangent;
+      const std::optional<SurfaceHit> hit = m.surface.first_hit(a, b);
+      std::optional<ElementHit> in;
+      if (!hit) {
+        // already inside without crossing the surface this step (started inside, or came back
+        // into its own track): cutting along the existing path
+        m.locator.update(s.x);
+        in = m.locator.locate(tip.position, 1e-9);
+      }
+      if (in) {
+        is.phase = TipPhase::Inside;
+        is.anchor = m.make_point(is, s.x, in->element, in->bary, m.model.interaction.load_radius);
+        is.anchor_layer = m.model.mesh.tet_layer[in->element];
+        is.anchor_triangle = -1;
+        is.anchor_advance = 0.0;
+        is.tip_force.setZero();
+        is.punctured[is.anchor_layer] = 1;
+      } else if (hit && hit->normal.dot(tip.tangent) < 0.0) {
+        const SurfaceTriangle& st = m.model.surface[hit->triangle];
+        Eigen::Vector4d bary = Eigen::Vector4d::Zero();
+        for (int j = 0; j < 3; ++j) bary[m.tri_local[hit->triangle][j]] = hit->bary[j];
+        is.phase = TipPhase::Contact;
+        is.anchor = m.make_point(is, s.x, st.tet, bary, m.model.interaction.contact_radius);
+        is.anchor_layer = m.model.mesh.tet_layer[st.tet];
+        is.anchor_triangle = hit->triangle;
+        is.anchor_advance = 0.0;
+        is.tip_force.setZero();
+        is.events.push_back({s.time + m.model.solver.time_step, "contact", is.anchor_layer,
+                             m.model.layers[is.anchor_layer].name, tip_depth(m.model, tip.position),
+                             m.rest_depth(is.anchor), false});
+      }
     }
   }
 

@@ -1,5 +1,7 @@
 #include "sim/simulation.h"
 
+#include <cstdio>
+
 #include <chrono>
 #include <string_view>
 
@@ -256,6 +258,25 @@ bool Simulation::interact(const StepInputs& in, double h, Clock::time_point t0) 
   stage_add("SC", nt.report().sc_seconds);
   nt.correct(state_, *tissue_, h);
   stage_add("correction", nt.report().correction_seconds);
+  {
+    // the beam cannot stretch: a node farther from the base node than its arc length (1%
+    // and 0.1 mm of slack), or not finite, means the interaction diverged; say so rather
+    // than publish a needle flying off
+    const Eigen::Matrix3Xd& x = state_.needle.x;
+    const int nn = static_cast<int>(x.cols());
+    const double length = model_.needle.length;
+    for (int i = 1; i < nn; ++i) {
+      const double arc = length * i / (nn - 1);
+      const double d = (x.col(i) - x.col(0)).norm();
+      if (!(d <= 1.01 * arc + 1e-4)) {
+        char why[160];
+        std::snprintf(why, sizeof why,
+                      "the needle diverged: node %d is %.3g mm from its base, %.3g mm along it", i,
+                      d * 1e3, arc * 1e3);
+        return fail(why);
+      }
+    }
+  }
   report_.constraint_rows = nt.report().rows;
   report_.constraint_iterations = nt.report().iterations;
   report_.constraint_residual = nt.report().residual;

@@ -196,6 +196,37 @@ TEST(NeedleTissue, RetractionReleasesSlidingPointsAndReversesTheFriction) {
   EXPECT_EQ(s.interaction.phase, TipPhase::Inside);
 }
 
+// a tip that leaves the tissue through its far side: the shaft is still held by its sliding
+// points, so the needle goes on straight through (no cutting force any more: friction only)
+TEST(NeedleTissue, ATipThatLeavesThroughTheFarSideKeepsTheShaftHeld) {
+  const double cut = 0.3, friction = 20.0;  // N, N/m
+  ModelBuild b = build_model(block_params({gel("gel", 25e3, 0.6, cut, friction)}, {0.02}));
+  ASSERT_TRUE(b.model) << b.errors.front();
+  const double cd = b.model->interaction.constraint_distance;
+  Simulation sim(std::move(*b.model), base_at_tip_depth(*b.model, -0.002));
+  const std::vector<Sample> run = insert(sim, -0.002, 0.03, 0.01, verbose());
+  ASSERT_FALSE(sim.paused()) << sim.last_report().problem;
+  const State& s = sim.state();
+  const SimEvent* exit = find_event(s, "layer_exit", 0);
+  ASSERT_NE(exit, nullptr);
+  // it left at the far side, 20 mm down (the tip's depth below the top surface at rest)
+  EXPECT_NEAR(exit->depth_m, 0.02, cd);
+  EXPECT_EQ(s.interaction.phase, TipPhase::Outside);
+  ASSERT_GE(s.interaction.sliding.size(), 4u);
+  // the tip went on near the insertion line, 10 mm below the block (its bevel bends the path
+  // by 1.3 mm on the way; a diverged needle is metres off)
+  const Eigen::Vector3d tip = s.needle.x.col(s.needle.x.cols() - 1);
+  EXPECT_LT(tip.head<2>().norm(), 2e-3);
+  EXPECT_NEAR(sim.model().box_max.z() - tip.z(), 0.03, 5e-4);
+  // the axial force: the friction limit of each sliding point, the cutting force gone (the
+  // closed form of the laws, as in the one-layer test)
+  const Sample& last = run.back();
+  EXPECT_NEAR(last.fz, last.sliding * friction * cd, 0.02);
+  size_t k_exit = 0;
+  while (k_exit + 1 < run.size() && run[k_exit + 1].t < exit->t_s - 1e-9) ++k_exit;
+  EXPECT_GT(run[k_exit].fz, last.fz + 0.5 * cut) << "the cutting force stops at the exit";
+}
+
 // the constrained state satisfies its constraints: every sliding point's tissue point is on the
 // needle's centreline after the correction (the geometry recomputed, not the linear model)
 TEST(NeedleTissue, SlidingPointsStayOnTheShaft) {
