@@ -153,9 +153,18 @@ std::unique_ptr<guidance::Assistant> make_assistant(const std::string& method,
     p.period = s.model.solver.time_step;
     p.kalman.period = p.period;
     p.min_friction_span = guidance::friction_span_for(s.model.interaction.constraint_distance);
-    std::vector<sim::Material> layers = s.model.layers;
-    for (auto& l : layers) l.young_modulus *= factor;
-    return std::make_unique<guidance::ForceEventsAssistant>(p, std::move(layers));
+    // the method's own model simulation: the scenario with E off by the factor, run along the
+    // insertion and updated online from the estimates (guidance::OnlineModelParams)
+    Scenario model_scenario = s;
+    experiments::scale_stiffness(model_scenario, factor);
+    std::optional<sim::Model> model = build_scenario_model(model_scenario, nullptr, error);
+    if (!model) return nullptr;
+    std::vector<sim::Material> layers = model->layers;
+    auto fe = std::make_unique<guidance::ForceEventsAssistant>(p, std::move(layers));
+    if (model->interaction.enabled) {
+      fe->attach_model(std::make_unique<sim::Simulation>(std::move(*model), start_base));
+    }
+    return fe;
   }
   if (error) {
     std::string list;

@@ -286,7 +286,139 @@ std::vector<sim::Material> ForceEventsAssistant::corrected_layers(
   return out;
 }
 
+void ForceEventsAssistant::attach_model(std::unique_ptr<sim::Simulation> model,
+                                        const OnlineModelParams& p) {
+  model_ = std::move(model);
+  online_ = p;
+  online_updates_.clear();
+  pending_.clear();
+  win_layer_ = -1;
+  model_problem_.clear();
+}
+
+void ForceEventsAssistant::step_model(const Measurements& m) {
+  if (!model_ || model_->paused()) return;
+  // the model follows the robot's base pose, one step of its own per elapsed time step
+  const double h = model_->model().solver.time_step;
+  sim::StepInputs in;
+  in.needle_base = m.base_pose;
+  while (!model_->paused() && model_->state().time + 0.5 * h <= m.time) model_->step(in);
+  if (model_->paused() && model_problem_.empty()) model_problem_ = model_->last_report().problem;
+}
+
+void ForceEventsAssistant::set_model_law(int layer, const sim::LayerInteraction& li, double time,
+                                         const char* field, double before, double after) {
+  std::string err;
+  if (!model_->set_layer_interaction(layer, li, &err)) {
+    // cannot happen with the clamped values below; kept as the model's problem if it does
+    if (model_problem_.empty()) model_problem_ = err;
+    return;
+  }
+  online_updates_.push_back({time, layer, field, before, after});
+}
+
+void ForceEventsAssistant::update_model_online(double f, double f_model, double insertion,
+                                               double time, int detected,
+                                               const Eigen::Vector3d& dir) {
+  if (!model_ || model_->paused()) return;
+  const sim::State& st = model_->state();
+  const sim::InteractionState& is = st.interaction;
+  const int n = static_cast<int>(model_->model().layers.size());
+  auto law = [&](int j) { return sim::layer_interaction_of(model_->model().layers[j]); };
+  auto rigid = [&](int j) { return model_->model().layers[j].rigid; };
+  // 1. event-driven puncture
+  if (online_.event_punctures && detected >= 0 && detected < n && !rigid(detected) &&
+      !is.punctured[detected]) {
+    pending_.push_back(detected);
+  }
+  for (size_t i = 0; i < pending_.size();) {
+    const int j = pending_[i];
+    if (is.punctured[j]) {
+      pending_.erase(pending_.begin() + static_cast<long>(i));  // it gave way by itself
+      continue;
+    }
+    const bool pressing = is.anchor_layer == j && is.phase != sim::TipPhase::Outside;
+    if (pressing) {
+      sim::LayerInteraction li = law(j);
+      const double push = std::max(0.0, -is.tip_force.dot(dir));
+      const double before = li.puncture_force;
+      li.puncture_force = std::min(before, 0.999 * push);
+      set_model_law(j, li, time, "puncture_force", before, li.puncture_force);
+      pending_.erase(pending_.begin() + static_cast<long>(i));
+      continue;
+    }
+    ++i;
+  }
+  // 2. and 3.: the layer both are cutting through
+  const int j = static_cast<int>(events_.size()) - 1;
+  const bool cutting = j >= 0 && j < n && !rigid(j) && settle_ < 0 && !in_contact_ &&
+                       is.punctured[j] && is.anchor_layer == j &&
+                       is.phase == sim::TipPhase::Inside;
+  if (!cutting) {
+    win_layer_ = -1;
+    return;
+  }
+  if (win_layer_ != j) {
+    win_layer_ = j;
+    win_r_.clear();
+    fr_s_.clear();
+    fr_r_.clear();
+    fr_cut0_ = law(j).cutting_force;
+  }
+  const double r = f - f_model;
+  win_r_.push_back(r);
+  // the friction window's residual without the cutting updates made since it began (the
+  // model's force moved one-to-one with them)
+  fr_s_.push_back(insertion);
+  fr_r_.push_back(r + (law(j).cutting_force - fr_cut0_));
+  const double period = model_->model().solver.time_step;
+  if (static_cast<double>(win_r_.size()) * period < online_.interval - 1e-9) return;
+  sim::LayerInteraction li = law(j);
+  const sim::LayerInteraction old = li;
+  double mean = 0.0;
+  for (double v : win_r_) mean += v;
+  mean /= static_cast<double>(win_r_.size());
+  double cut = li.cutting_force + online_.cutting_gain * mean;
+  win_r_.clear();
+  bool friction_changed = false;
+  const double span = fr_s_.back() - fr_s_.front();
+  if (online_.friction && fr_s_.size() >= 6 && span >= params_.min_friction_span) {
+    // least-squares slope of r against the insertion: the friction per length the model lacks
+    double sm = 0.0, rm = 0.0;
+    for (size_t i = 0; i < fr_s_.size(); ++i) {
+      sm += fr_s_[i];
+      rm += fr_r_[i];
+    }
+    sm /= static_cast<double>(fr_s_.size());
+    rm /= static_cast<double>(fr_s_.size());
+    double sxx = 0.0, sxy = 0.0;
+    for (size_t i = 0; i < fr_s_.size(); ++i) {
+      sxx += (fr_s_[i] - sm) * (fr_s_[i] - sm);
+      sxy += (fr_s_[i] - sm) * (fr_r_[i] - rm);
+    }
+    if (sxx > 0.0) {
+      const double mu = std::max(0.0, li.friction + online_.friction_gain * sxy / sxx);
+      // the new bound applies to the model's sliding points in j at once: keep today's force
+      // level, change only its slope
+      int points = 0;
+      for (const sim::SlidingPoint& sp : is.sliding) points += sp.layer == j ? 1 : 0;
+      cut -= (mu - li.friction) * model_->model().interaction.constraint_distance * points;
+      li.friction = mu;
+      friction_changed = true;
+    }
+    fr_s_.clear();
+    fr_r_.clear();
+  }
+  li.cutting_force = std::max(0.0, cut);
+  if (friction_changed) {
+    set_model_law(j, li, time, "friction", old.friction, li.friction);
+  }
+  set_model_law(j, li, time, "cutting_force", old.cutting_force, li.cutting_force);
+  if (fr_s_.empty()) fr_cut0_ = li.cutting_force;
+}
+
 Assistance ForceEventsAssistant::update(const Measurements& m) {
+  step_model(m);
   Assistance a;
   if (!m.base_force) {
     a.stale = true;
@@ -312,6 +444,10 @@ Assistance ForceEventsAssistant::update(const Measurements& m) {
     last_sample_time_ = m.time;
     last_force_time_ = m.base_force->time;
     const double f = axial_force(*m.base_force, m.insertion_direction);
+    const Eigen::Vector3d dir = m.insertion_direction.normalized();
+    const double f_model =
+        model_ ? -model_->state().interaction.base_force.dot(dir) : 0.0;
+    int detected = -1;
     kalman_.update(m.insertion);
     const double p = kalman_.position();
     const double v = kalman_.velocity();
@@ -349,6 +485,7 @@ Assistance ForceEventsAssistant::update(const Measurements& m) {
       }
     } else if (detector_.update(f, prev_force_, e, m.time)) {
       const int layer = static_cast<int>(events_.size());
+      detected = layer;
       // the previous segment (friction of the layer punctured before) ends at this puncture
       close_segment();
       seg_s_.clear();
@@ -390,6 +527,10 @@ Assistance ForceEventsAssistant::update(const Measurements& m) {
     trace_.stiffness.push_back(rls_.stiffness());
     trace_.damping.push_back(rls_.damping());
     trace_.friction.push_back(friction_);
+    if (model_) {
+      trace_.model_force.push_back(f_model);
+      update_model_online(f, f_model, p, m.time, detected, dir);
+    }
     prev_force_ = f;
   }
   // report: every detection so far, the newest last
@@ -412,6 +553,28 @@ Assistance ForceEventsAssistant::update(const Measurements& m) {
                       : n < layers_.size() ? "tip in or above " + layers_[n].name +
                                                   " (after " + layers_[n - 1].name + ")"
                                            : std::string("every planned layer punctured");
+  if (model_) {
+    // the model's prediction: its force now (from parameters learned on earlier samples only)
+    // and the push at which its next intact layer gives way
+    const sim::InteractionState& is = model_->state().interaction;
+    const Eigen::Vector3d dir = m.insertion_direction.normalized();
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "; model force %.2f N", -is.base_force.dot(dir));
+    a.suggestion.text += buf;
+    const auto& ml = model_->model().layers;
+    for (size_t j = 0; j < ml.size() && j < is.punctured.size(); ++j) {
+      if (is.punctured[j] || ml[j].rigid) continue;
+      std::snprintf(buf, sizeof buf, ", %s gives way at %.2f N (model)", ml[j].name.c_str(),
+                    ml[j].puncture_force);
+      a.suggestion.text += buf;
+      break;
+    }
+    std::snprintf(buf, sizeof buf, ", %zu online updates", online_updates_.size());
+    a.suggestion.text += buf;
+    if (!model_problem_.empty()) {
+      a.warnings.push_back("force-events model simulation stopped: " + model_problem_);
+    }
+  }
   return a;
 }
 

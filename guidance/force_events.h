@@ -19,17 +19,23 @@
 //      from the next layer's stiffness rise; it gives the online friction estimate;
 //   5. the per-layer estimates (puncture force, cutting force, friction per length, contact
 //      stiffness) correct the method's own simulation parameters (LayerEstimate →
-//      correct_materials), seed 002's "parametrization of the real-time simulation".
+//      correct_materials), seed 002's "parametrization of the real-time simulation", between
+//      insertions; and, with attach_model(), online: the method's own simulation runs along
+//      the insertion and its current layer's interaction law is updated between its steps
+//      (OnlineModelParams, sim::Simulation::set_layer_interaction).
 //
 // SI units throughout: m, s, N.
 
 #include <Eigen/Core>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "guidance/assistant.h"
 #include "sim/model.h"
+#include "sim/needle_tissue.h"
+#include "sim/simulation.h"
 
 namespace acus::guidance {
 
@@ -229,10 +235,46 @@ struct ForceEventsParams {
 /// mean anything; never below 4 mm.
 double friction_span_for(double constraint_distance);
 
-/// Samples of the estimator's time series (for plots and tests).
+/// Samples of the estimator's time series (for plots and tests). `model_force` is the attached
+/// model simulation's axial force at each sample (empty without a model).
 struct ForceEventsTrace {
   std::vector<double> time, insertion, velocity, force, predicted, error, stiffness, damping,
-      friction;
+      friction, model_force;
+};
+
+/// The online update of the method's own simulation (attach_model). The rule, per force sample
+/// (r = measured − model axial force, both at the same time and commanded base pose):
+///   1. puncture, event-driven (seed 002: "control of the model according to the detected
+///      events"): when the detector reports layer j's puncture and the model's layer j is
+///      still intact, the model's puncture force of j is lowered to its tip's current push
+///      (times 0.999) once its tip presses on j, so the model gives way in its next step;
+///   2. cutting force: while both the measurement (after the drop's transient, before the next
+///      layer's contact) and the model (tip inside j, j punctured) cut through the detected
+///      layer j, the mean of r over each window of `interval` moves into j's cutting force
+///      (× cutting_gain): the tip's axial row sits at the cutting bound, so the model's axial
+///      reaction moves one-to-one with it;
+///   3. friction: over the same phase, the slope of r against the insertion over a span of
+///      at least ForceEventsParams::min_friction_span (r compensated for the cutting updates
+///      made meanwhile) moves into j's friction per length (× friction_gain); the cutting
+///      force is lowered by the step this adds to the model's force now (friction step ×
+///      constraint distance × the model's sliding points in j), so that only the slope changes.
+/// Only the layer being cut is changed, with values clamped to >= 0; E is not (a change of E
+/// needs a new factor of the tissue and moves the whole phantom's equilibrium: between runs
+/// only, correct_materials).
+struct OnlineModelParams {
+  double interval = 0.1;        // window of the cutting update [s]
+  double cutting_gain = 1.0;    // fraction of the window's mean residual taken [-]
+  double friction_gain = 1.0;   // fraction of the residual's slope taken [-]
+  bool event_punctures = true;  // rule 1
+  bool friction = true;         // rule 3
+};
+
+/// One change the online rule made to the model.
+struct OnlineUpdate {
+  double time = 0.0;   // [s]
+  int layer = -1;
+  std::string field;   // "puncture_force", "cutting_force", "friction"
+  double before = 0.0, after = 0.0;  // [N] or [N/m]
 };
 
 /// The force-event assistant: measurements in; out: the detected layer changes (as warnings
@@ -260,9 +302,24 @@ class ForceEventsAssistant : public Assistant {
   const KalmanCv& kalman() const { return kalman_; }
   const KelvinVoigtRls& rls() const { return rls_; }
 
+  /// Runs `model` (the method's own simulation, built from its possibly mismatched layers,
+  /// starting at the insertion's first base pose) along the insertion: every update() steps
+  /// it to the measurement's time with the robot's base pose, and its layers' interaction law
+  /// is updated online (OnlineModelParams). The assistance then shows the model's force and
+  /// the force at which its next layer gives way.
+  void attach_model(std::unique_ptr<sim::Simulation> model, const OnlineModelParams& p = {});
+  /// The attached model (null without one).
+  const sim::Simulation* model() const { return model_.get(); }
+  const std::vector<OnlineUpdate>& online_updates() const { return online_updates_; }
+
  private:
   void close_segment();
   double shaft_friction(double insertion) const;
+  void step_model(const Measurements& m);
+  void update_model_online(double f, double f_model, double insertion, double time, int detected,
+                           const Eigen::Vector3d& dir);
+  void set_model_law(int layer, const sim::LayerInteraction& li, double time, const char* field,
+                     double before, double after);
 
   ForceEventsParams params_;
   std::vector<sim::Material> layers_;
@@ -282,6 +339,16 @@ class ForceEventsAssistant : public Assistant {
   double friction_ = 0.0;
   bool in_contact_ = false;             // the stiffness phase of this segment has begun
   double contact_force_ = 0.0;          // force at its onset [N]
+  // the attached model and its online update
+  std::unique_ptr<sim::Simulation> model_;
+  OnlineModelParams online_;
+  std::vector<OnlineUpdate> online_updates_;
+  std::vector<int> pending_;            // layers detected as punctured, intact in the model
+  int win_layer_ = -1;                  // layer of the current windows (-1: none)
+  std::vector<double> win_r_;           // cutting window: residuals [N]
+  std::vector<double> fr_s_, fr_r_;     // friction window: insertion [m], compensated r [N]
+  double fr_cut0_ = 0.0;                // cutting force at the friction window's start [N]
+  std::string model_problem_;
 };
 
 /// The axial force opposing the insertion, from a sensor reading: −(R f)·axis [N] (positive

@@ -1,6 +1,9 @@
 #pragma once
 // sim::Model: everything fixed after loading (mesh, materials per layer, needle, boundary
-// conditions, solver settings). It never changes once built; State holds what does.
+// conditions, solver settings). It never changes once built; State holds what does. The one
+// exception: a layer's interaction law (puncture force, cutting force, friction), which bounds
+// constraint rows only, may be changed between steps through Simulation::set_layer_interaction
+// (seed 002's online parametrisation); E, ν, ρ, the mesh and everything else stay as built.
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>

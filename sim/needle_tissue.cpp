@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -122,6 +124,7 @@ struct NeedleTissue::Impl {
   std::vector<int> obstacle_layer;             // layer of each obstacle
   std::vector<std::array<int, 3>> tri_local;  // per surface triangle: local indices in its tet
   std::vector<double> friction_bound;          // per layer: F_f of one sliding point [N]
+  std::vector<LayerInteraction> inter;         // per layer: the interaction law in use
 
   // this step
   std::vector<CPoint> pts;
@@ -178,6 +181,7 @@ struct NeedleTissue::Impl {
       }
     }
     for (const Material& mat : m.layers) {
+      inter.push_back(layer_interaction_of(mat));
       friction_bound.push_back(mat.friction * m.interaction.constraint_distance);
     }
     pgs.tolerance = m.interaction.pgs_tolerance;
@@ -332,9 +336,10 @@ struct NeedleTissue::Impl {
     rows.add_bilateral();
     if (kind == Kind::Tip) {
       const Material& mat = model.layers[layer];
+      const LayerInteraction& li = inter[layer];
       const double f = mat.rigid                ? std::numeric_limits<double>::infinity()
-                       : is.punctured[layer] ? mat.cutting_force
-                                             : mat.puncture_force;
+                       : is.punctured[layer] ? li.cutting_force
+                                             : li.puncture_force;
       rows.add_bounded(-f, 0.0);
     } else {
       const double f = friction_bound[layer];
@@ -360,7 +365,49 @@ bool NeedleTissue::rupture(State& s) const {
   return true;
 }
 
+LayerInteraction layer_interaction_of(const Material& m) {
+  return {m.puncture_force, m.cutting_force, m.friction};
+}
+
+std::string check_layer_interaction(const Model& model, int k, const LayerInteraction& li) {
+  const int n = static_cast<int>(model.layers.size());
+  if (k < 0 || k >= n) {
+    return "layer interaction: layer index " + std::to_string(k) + " out of range (the model has " +
+           std::to_string(n) + " layers)";
+  }
+  const Material& mat = model.layers[k];
+  const std::string who = "layer interaction of layer " + std::to_string(k) + " (" + mat.name + ")";
+  if (mat.rigid) return who + ": a rigid layer has no interaction law to change";
+  const std::pair<const char*, double> fields[] = {{"puncture_force [N]", li.puncture_force},
+                                                   {"cutting_force [N]", li.cutting_force},
+                                                   {"friction [N/m]", li.friction}};
+  for (const auto& [name, v] : fields) {
+    if (!std::isfinite(v) || v < 0.0) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "%g", v);
+      return who + ": " + name + " must be finite and >= 0, got " + buf;
+    }
+  }
+  return {};
+}
+
 NeedleTissue::NeedleTissue(const Model& model) : impl_(std::make_unique<Impl>(model)) {}
+
+bool NeedleTissue::set_layer_interaction(int k, const LayerInteraction& li, std::string* error) {
+  Impl& m = *impl_;
+  const std::string why = check_layer_interaction(m.model, k, li);
+  if (!why.empty()) {
+    if (error) *error = why;
+    return false;
+  }
+  m.inter[k] = li;
+  // every sliding point's axial row reads its layer's bound when CD builds it: the points made
+  // before the change slip at the new bound from the next step
+  m.friction_bound[k] = li.friction * m.model.interaction.constraint_distance;
+  return true;
+}
+
+const LayerInteraction& NeedleTissue::layer_interaction(int k) const { return impl_->inter.at(k); }
 NeedleTissue::~NeedleTissue() = default;
 
 const InteractionReport& NeedleTissue::report() const { return impl_->rep; }
@@ -889,10 +936,10 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
       is.sliding[p.sliding].force = p.e * m.lambda.segment<3>(p.row0);
     } else if (p.kind == Kind::Contact) {
       is.tip_force = p.e * m.lambda.segment<3>(p.row0);
-      const Material& mat = m.model.layers[is.anchor_layer];
+      const LayerInteraction& li = m.inter[is.anchor_layer];
       // the tip's push along the shaft breaks the boundary (the deformed surface's normal
       // tilts, so the normal row alone does not carry all of it)
-      if (-tip.tangent.dot(is.tip_force) > mat.puncture_force) {
+      if (-tip.tangent.dot(is.tip_force) > li.puncture_force) {
         // the boundary breaks: the tip is in; the first sliding point is the entry point
         is.phase = TipPhase::Inside;
         just_punctured = true;
@@ -906,13 +953,13 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
       }
     } else {
       is.tip_force = p.e * m.lambda.segment<3>(p.row0);
-      const Material& mat = m.model.layers[is.anchor_layer];
+      const LayerInteraction& li = m.inter[is.anchor_layer];
       if (!is.punctured[is.anchor_layer] &&
-          -m.lambda[p.row0 + 2] >= mat.puncture_force * (1.0 - 1e-6)) {
+          -m.lambda[p.row0 + 2] >= li.puncture_force * (1.0 - 1e-6)) {
         is.punctured[is.anchor_layer] = 1;
         // the boundary gave way: the resistance drops to the cutting force
         is.tip_force = p.e * Eigen::Vector3d(m.lambda[p.row0], m.lambda[p.row0 + 1],
-                                             -mat.cutting_force);
+                                             -li.cutting_force);
         event("puncture", is.anchor_layer);
       }
       is.anchor_advance = p.e.col(2).dot(tip.position - m.point_position(s.x, is.anchor));

@@ -131,6 +131,24 @@ struct InteractionReport {
   double cd_seconds = 0.0, cc_seconds = 0.0, sc_seconds = 0.0, correction_seconds = 0.0;
 };
 
+/// A layer's needle–tissue interaction law, the part of a Material that acts only on constraint
+/// rows (the tip's axial bound and the sliding points' friction bound): it can change between
+/// two steps without a refactorisation, unlike the layer's E, ν or ρ, which are in the tissue's
+/// system matrix (seed 002: "parametrization of the real-time simulation"). SI units.
+struct LayerInteraction {
+  double puncture_force = 1.0;  // the tip's axial bound while the layer is intact [N]
+  double cutting_force = 0.5;   // the tip's axial bound once it is punctured [N]
+  double friction = 20.0;       // axial friction per inserted length [N/m]; one sliding point
+                                // slips at friction × constraint distance
+};
+
+/// The interaction part of `m`.
+LayerInteraction layer_interaction_of(const Material& m);
+
+/// Empty when `li` can be the interaction of layer `k` of `model` (0 <= k < layers, the layer
+/// not rigid, every value finite and >= 0); else why not, naming the layer and the field.
+std::string check_layer_interaction(const Model& model, int k, const LayerInteraction& li);
+
 /// The needle and its constraints with the tissue, bound to one model.
 class NeedleTissue {
  public:
@@ -163,6 +181,15 @@ class NeedleTissue {
   /// presses on is punctured now, with a "puncture" event marked as a rupture. False when the
   /// tip was not pressing on an intact layer (then the failure is a real one).
   bool rupture(State& s) const;
+
+  /// Changes layer k's interaction law from the next step on (CD builds the rows from it): the
+  /// tip's axial bound, the friction bound of the sliding points in that layer (including those
+  /// made before the change) and the puncture test. False, with `error` set and nothing
+  /// changed, when check_layer_interaction refuses it. The Model is not changed (see
+  /// Simulation::set_layer_interaction, which keeps both in step).
+  bool set_layer_interaction(int k, const LayerInteraction& li, std::string* error = nullptr);
+  /// Layer k's interaction law as used now (the Model's until set_layer_interaction).
+  const LayerInteraction& layer_interaction(int k) const;
 
   const InteractionReport& report() const;
   /// The last step's problem for HapticForce (empty when there are no rows).

@@ -103,6 +103,19 @@ Simulation::~Simulation() = default;
 
 void Simulation::reset() { start(); }
 
+bool Simulation::set_layer_interaction(int k, const LayerInteraction& li, std::string* error) {
+  if (!needle_) {
+    if (error) *error = "layer interaction: the model has no needle–tissue interaction";
+    return false;
+  }
+  if (!needle_->set_layer_interaction(k, li, error)) return false;
+  Material& m = model_.layers[static_cast<size_t>(k)];
+  m.puncture_force = li.puncture_force;
+  m.cutting_force = li.cutting_force;
+  m.friction = li.friction;
+  return true;
+}
+
 // One tissue step of length h, retried with h/2, h/4, ... (as sub-steps covering h) when the
 // solve fails, produces non-finite values or inverts an element. Returns false when even the
 // smallest sub-step fails; the state is then the one before the step.

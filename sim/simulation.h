@@ -20,6 +20,7 @@ namespace acus::sim {
 
 class TissueSolver;
 class NeedleTissue;
+struct LayerInteraction;
 
 /// Inputs of one step.
 struct StepInputs {
@@ -60,6 +61,16 @@ class Simulation {
   /// a reset repeat those of a fresh simulation exactly (with a deterministic refactorisation
   /// policy). Costs what construction costs (a factorisation; the initial equilibrium again).
   void reset();
+
+  /// Changes layer k's needle–tissue interaction (puncture force, cutting force, friction per
+  /// length: sim/needle_tissue.h, LayerInteraction) from the next step on, between steps, with
+  /// no refactorisation: they bound constraint rows only. model().layers[k] follows, so that
+  /// model() stays what the simulation runs and a reset() keeps the change. Young's modulus,
+  /// ν and ρ stay as built (they are in the tissue's factor: change them by building a new
+  /// Simulation). False, with `error` naming the layer and field, and nothing changed, for a
+  /// bad layer index, a rigid layer, a negative or non-finite value, or a model without
+  /// interaction.
+  bool set_layer_interaction(int k, const LayerInteraction& li, std::string* error = nullptr);
 
   /// Copies the current state into `out` (reusing its storage).
   void fill_snapshot(Snapshot& out) const;

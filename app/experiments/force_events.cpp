@@ -111,7 +111,8 @@ struct Replay {
 };
 
 Replay replay(const Recording& rec, const Scenario& s, const std::vector<sim::Material>& layers,
-              uint64_t seed, bool noise, double encoder_noise) {
+              uint64_t seed, bool noise, double encoder_noise,
+              std::unique_ptr<sim::Simulation> online_model = nullptr) {
   Replay r;
   guidance::ForceEventsParams params;
   params.period = s.model.solver.time_step;
@@ -119,6 +120,7 @@ Replay replay(const Recording& rec, const Scenario& s, const std::vector<sim::Ma
   params.min_friction_span = guidance::friction_span_for(s.model.interaction.constraint_distance);
   params.kalman.measurement_noise = std::max(encoder_noise, 1e-6);
   r.assistant = std::make_unique<guidance::ForceEventsAssistant>(params, layers);
+  if (online_model) r.assistant->attach_model(std::move(online_model));
   devices::ForceSensorParams ft;
   ft.seed = run_seed(seed, 0, 2);
   devices::ForceSensor sensor(ft);
@@ -321,6 +323,32 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
                               static_cast<double>(missed_case) / runs});
     result.metrics.push_back({key + "_true_punctures", static_cast<double>(rec.punctures.size())});
 
+    // 2b. online: the method's own (mismatched) simulation runs along run 0's insertion and its
+    // current layer's interaction law is updated between its steps (guidance::OnlineModelParams);
+    // its force at each sample came from parameters learned on earlier samples only
+    double online_rms = 0.0, online_param_err = 0.0;
+    std::vector<double> online_force;
+    size_t online_updates = 0;
+    {
+      Scenario ms = *s;
+      ms.model.layers = model_layers;
+      std::optional<sim::Model> mm = build_scenario_model(ms, nullptr, error);
+      if (!mm) return kExitFailure;
+      const Pose base0 = Script(*s).base(0.0);
+      Replay on = replay(rec, *s, model_layers, run_seed(p.seed, 0, static_cast<int>(10 * c + 1)),
+                         true, p.encoder_noise,
+                         std::make_unique<sim::Simulation>(std::move(*mm), base0));
+      const guidance::ForceEventsTrace& tr = on.assistant->trace();
+      online_rms = rms_difference(tr.model_force, tr.force);
+      online_force = tr.model_force;
+      online_updates = on.assistant->online_updates().size();
+      online_param_err = parameter_error(on.assistant->model()->model().layers, truth_layers);
+      if (on.assistant->model()->paused()) {
+        result.warnings.push_back(cs.label + ": the online model simulation paused: " +
+                                  on.assistant->model()->last_report().problem);
+      }
+    }
+
     // 3. the parametrisation of the method's own simulation, from run 0's estimates. Each trial
     // corrects the best model so far; a trial whose force error against the measured force is
     // not lower is rejected and the next trial takes half the step (a trust region: the
@@ -394,6 +422,9 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       if (it > 0) result.metrics.push_back({key + "_" + name + "_accepted", double(accepted[it])});
     }
     result.metrics.push_back({key + "_model_force_rms_kept_n", best_rms});
+    result.metrics.push_back({key + "_model_force_rms_online_n", online_rms});
+    result.metrics.push_back({key + "_model_parameter_rms_rel_error_online", online_param_err});
+    result.metrics.push_back({key + "_online_updates", static_cast<double>(online_updates)});
 
     // plots of the case
     if (!p.out_dir.empty()) {
@@ -410,6 +441,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       PlotSeries m0{"model, mismatched", depth_mm, model_force.front(), plot_colour(1),
                     PlotSeries::Style::Dashed};
       PlotSeries m1{"model, corrected", depth_mm, model_force.back(), plot_colour(2)};
+      PlotSeries m2{"model, online", depth_mm, online_force, plot_colour(5)};
       PlotSeries gt{"true puncture", {}, {}, plot_colour(3), PlotSeries::Style::Points};
       PlotSeries dt{"detected puncture", {}, {}, plot_colour(4), PlotSeries::Style::Points};
       auto at = [&](double t, PlotSeries& ps) {
@@ -423,7 +455,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       };
       for (const sim::SimEvent& e : rec.punctures) at(e.t_s, gt);
       for (const guidance::DetectedEvent& e : first->assistant->events()) at(e.time, dt);
-      fd.series = {truth_f, meas, m0, m1, gt, dt};
+      fd.series = {truth_f, meas, m0, m1, m2, gt, dt};
       std::string perr;
       const std::string f1 = p.out_dir + "/force-events-" + key + "-force.png";
       if (write_plot_png(fd, f1, &perr)) {
@@ -465,7 +497,9 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
         cs.label + ": " + std::to_string(rec.punctures.size()) + " true punctures; model force " +
         "RMS error against the measured force " + fmt("%.3f N", model_rms.front()) + " with the " +
         "mismatched layers, " + fmt("%.3f N", best_rms) + " kept after " +
-        std::to_string(p.corrections) + " correction trial(s) from the estimates (" + trials + ")");
+        std::to_string(p.corrections) + " correction trial(s) from the estimates (" + trials +
+        "); online (updated between the model's steps during run 0's insertion, " +
+        std::to_string(online_updates) + " updates): " + fmt("%.3f N", online_rms));
   }
   const auto [dm, ds] = mean_std(all_delays);
   result.metrics.push_back({"mean_delay_ms", dm});

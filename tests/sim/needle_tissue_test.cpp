@@ -402,5 +402,97 @@ TEST(NeedleTissue, ResetRepeatsAFreshSimulationExactly) {
   EXPECT_EQ((fresh.state().x - first_x).cwiseAbs().maxCoeff(), 0.0);
 }
 
+// Issue 7 item 5 (seed 002's online parametrisation): a layer's interaction law changes between
+// two steps. The next step's rows carry the new bounds (the tip's axial row [−F_cut, 0], each
+// sliding point's [−F_f, F_f] with F_f = friction × constraint distance), and once the tissue
+// has taken up the new load the base's axial reaction is the closed form of the row laws
+// (sim/needle_tissue.h): cutting force + sliding points × friction × constraint distance, as in
+// OneLayerShowsTheForcePhasesOfAnInsertion, with the new values.
+TEST(NeedleTissue, ALayerInteractionChangeGivesTheNextStepsRowsAndTheReactionTheNewLaw) {
+  const double cut = 0.3, puncture = 0.6, friction = 20.0;  // N, N, N/m
+  ModelParams p = block_params({gel("gel", 25e3, puncture, cut, friction)}, {0.03});
+  p.solver.tissue.refactor = RefactorPolicy::EveryN;
+  ModelBuild b = build_model(p);
+  ASSERT_TRUE(b.model) << b.errors.front();
+  const double cd = b.model->interaction.constraint_distance;
+  Simulation sim(std::move(*b.model), base_at_tip_depth(*b.model, -0.002));
+  const double speed = 0.005;
+  // the share of samples within 0.02 N of the closed form (the tolerance of the test above)
+  auto closed_form_share = [&](const std::vector<Sample>& run, double c, double mu) {
+    int ok = 0;
+    for (const Sample& s : run) ok += std::abs(s.fz - (c + s.sliding * mu * cd)) < 0.02 ? 1 : 0;
+    return static_cast<double>(ok) / static_cast<double>(run.size());
+  };
+  // the bounds of the last step's tip row and sliding rows
+  auto bounds = [&](double& tip_lo, double& slide_hi) {
+    const HapticProblem& hp = sim.interaction()->haptic_problem();
+    tip_lo = slide_hi = std::nan("");
+    for (int r = 0; r < hp.rows_count(); ++r) {
+      if (hp.rows.kind[r] != RowKind::Bounded) continue;
+      if (hp.rows.hi[r] == 0.0) tip_lo = hp.rows.lo[r];
+      if (hp.rows.hi[r] > 0.0) slide_hi = hp.rows.hi[r];
+    }
+  };
+  const std::vector<Sample> before = insert(sim, -0.002, 0.010, speed);
+  ASSERT_TRUE(sim.state().interaction.punctured[0]);
+  EXPECT_GT(closed_form_share({before.end() - 40, before.end()}, cut, friction), 0.8);
+
+  const double new_cut = 0.45;
+  std::string error;
+  ASSERT_TRUE(sim.set_layer_interaction(0, {puncture, new_cut, friction}, &error)) << error;
+  EXPECT_EQ(sim.model().layers[0].cutting_force, new_cut);  // the model follows
+  EXPECT_EQ(sim.interaction()->layer_interaction(0).cutting_force, new_cut);
+  const std::vector<Sample> after_cut = insert(sim, 0.010, 0.014, speed);
+  double tip_lo = 0.0, slide_hi = 0.0;
+  bounds(tip_lo, slide_hi);
+  EXPECT_DOUBLE_EQ(tip_lo, -new_cut);
+  EXPECT_DOUBLE_EQ(slide_hi, friction * cd);
+  // the tissue ahead of the tip is loaded further until the tip cuts at the new bound
+  EXPECT_GT(closed_form_share({after_cut.end() - 20, after_cut.end()}, new_cut, friction), 0.8);
+  EXPECT_LT(closed_form_share({after_cut.end() - 20, after_cut.end()}, cut, friction), 0.2);
+
+  const double new_friction = 2.0 * friction;
+  ASSERT_TRUE(sim.set_layer_interaction(0, {puncture, new_cut, new_friction}, &error)) << error;
+  const std::vector<Sample> after_fr = insert(sim, 0.014, 0.018, speed);
+  bounds(tip_lo, slide_hi);
+  EXPECT_DOUBLE_EQ(tip_lo, -new_cut);
+  EXPECT_DOUBLE_EQ(slide_hi, new_friction * cd);  // the points made before the change too
+  EXPECT_GE(after_fr.back().sliding, 4);
+  EXPECT_GT(closed_form_share({after_fr.end() - 20, after_fr.end()}, new_cut, new_friction), 0.8);
+}
+
+TEST(NeedleTissue, ABadLayerInteractionIsRefusedWithAClearErrorAndChangesNothing) {
+  Material bone = gel("bone", 1e9, 0.6, 0.3, 20.0);
+  bone.rigid = true;
+  ModelParams p = block_params({gel("gel", 25e3, 0.6, 0.3, 20.0), bone}, {0.02, 0.01});
+  ModelBuild b = build_model(p);
+  ASSERT_TRUE(b.model) << b.errors.front();
+  Simulation sim(std::move(*b.model), base_at_tip_depth(*b.model, -0.002));
+  auto refused = [&](int k, LayerInteraction li) {
+    std::string error;
+    EXPECT_FALSE(sim.set_layer_interaction(k, li, &error));
+    return error;
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::string neg = refused(0, {-0.1, 0.3, 20.0});
+  EXPECT_NE(neg.find("puncture_force"), std::string::npos) << neg;
+  EXPECT_NE(neg.find("gel"), std::string::npos) << neg;
+  EXPECT_NE(neg.find(">= 0"), std::string::npos) << neg;
+  EXPECT_NE(refused(0, {0.6, nan, 20.0}).find("cutting_force"), std::string::npos);
+  EXPECT_NE(refused(0, {0.6, 0.3, std::numeric_limits<double>::infinity()}).find("friction"),
+            std::string::npos);
+  EXPECT_NE(refused(2, {0.6, 0.3, 20.0}).find("out of range"), std::string::npos);
+  EXPECT_NE(refused(-1, {0.6, 0.3, 20.0}).find("out of range"), std::string::npos);
+  EXPECT_NE(refused(1, {0.6, 0.3, 20.0}).find("rigid"), std::string::npos);
+  // nothing changed
+  EXPECT_EQ(sim.model().layers[0].puncture_force, 0.6);
+  EXPECT_EQ(sim.model().layers[0].cutting_force, 0.3);
+  EXPECT_EQ(sim.model().layers[0].friction, 20.0);
+  EXPECT_EQ(sim.interaction()->layer_interaction(0).puncture_force, 0.6);
+  // a good one passes (zero is allowed: a layer that gives way at once)
+  std::string error;
+  EXPECT_TRUE(sim.set_layer_interaction(0, {0.0, 0.3, 20.0}, &error)) << error;
+}
+
 }  // namespace
 }  // namespace acus::sim
