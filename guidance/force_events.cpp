@@ -290,6 +290,12 @@ void ForceEventsAssistant::attach_model(std::unique_ptr<sim::Simulation> model,
                                         const OnlineModelParams& p) {
   model_ = std::move(model);
   online_ = p;
+  initial_puncture_.clear();
+  if (model_) {
+    for (const sim::Material& l : model_->model().layers) {
+      initial_puncture_.push_back(l.puncture_force);
+    }
+  }
   online_updates_.clear();
   pending_.clear();
   win_layer_ = -1;
@@ -320,7 +326,7 @@ void ForceEventsAssistant::set_model_law(int layer, const sim::LayerInteraction&
 void ForceEventsAssistant::update_model_online(double f, double f_model, double insertion,
                                                double time, int detected,
                                                const Eigen::Vector3d& dir) {
-  if (!model_ || model_->paused()) return;
+  if (!model_ || model_->paused() || !online_.enabled) return;
   const sim::State& st = model_->state();
   const sim::InteractionState& is = st.interaction;
   const int n = static_cast<int>(model_->model().layers.size());
@@ -349,11 +355,26 @@ void ForceEventsAssistant::update_model_online(double f, double f_model, double 
     }
     ++i;
   }
-  // 2. and 3.: the layer both are cutting through
+  // 1b. hold: the model's next layer does not give way before the measurement shows it
+  const int next = static_cast<int>(events_.size());
+  if (online_.hold_punctures && next < n && next < static_cast<int>(initial_puncture_.size()) &&
+      !rigid(next) && !is.punctured[next] && is.anchor_layer == next &&
+      is.phase != sim::TipPhase::Outside) {
+    const double push = std::max(0.0, -is.tip_force.dot(dir));
+    sim::LayerInteraction li = law(next);
+    const double cap = online_.hold_factor * initial_puncture_[next];
+    if (push > 0.95 * li.puncture_force && li.puncture_force < cap) {
+      const double before = li.puncture_force;
+      li.puncture_force = std::min(cap, std::max(li.puncture_force, 1.1 * push));
+      set_model_law(next, li, time, "puncture_force", before, li.puncture_force);
+    }
+  }
+  // 2. and 3.: the layer both are cutting through, the model's tip at its cutting bound (its
+  // force then follows the law: after a change the tissue must first take up the new load)
   const int j = static_cast<int>(events_.size()) - 1;
-  const bool cutting = j >= 0 && j < n && !rigid(j) && settle_ < 0 && !in_contact_ &&
-                       is.punctured[j] && is.anchor_layer == j &&
-                       is.phase == sim::TipPhase::Inside;
+  const bool cutting = j >= 0 && j < n && !rigid(j) && settle_ < 0 && is.punctured[j] &&
+                       is.anchor_layer == j && is.phase == sim::TipPhase::Inside &&
+                       -is.tip_force.dot(dir) >= 0.98 * law(j).cutting_force;
   if (!cutting) {
     win_layer_ = -1;
     return;

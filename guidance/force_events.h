@@ -248,9 +248,13 @@ struct ForceEventsTrace {
 ///      events"): when the detector reports layer j's puncture and the model's layer j is
 ///      still intact, the model's puncture force of j is lowered to its tip's current push
 ///      (times 0.999) once its tip presses on j, so the model gives way in its next step;
-///   2. cutting force: while both the measurement (after the drop's transient, before the next
-///      layer's contact) and the model (tip inside j, j punctured) cut through the detected
-///      layer j, the mean of r over each window of `interval` moves into j's cutting force
+///   1b. hold: while the detector has not reported the puncture of the layer the model's tip
+///      presses on, that layer's puncture force is kept 10% above the tip's push (up to
+///      hold_factor × its initial value), so that the model does not give way before the
+///      measurement does; with rule 1, the model's punctures follow the detected ones, and the
+///      puncture force left in the model is the push its tip needed when the truth gave way;
+///   2. cutting force: while both the measurement (the detected layer j, after the drop's
+///      transient) and the model (tip inside j, j punctured) cut through layer j, the mean of r over each window of `interval` moves into j's cutting force
 ///      (× cutting_gain): the tip's axial row sits at the cutting bound, so the model's axial
 ///      reaction moves one-to-one with it;
 ///   3. friction: over the same phase, the slope of r against the insertion over a span of
@@ -262,10 +266,14 @@ struct ForceEventsTrace {
 /// needs a new factor of the tissue and moves the whole phantom's equilibrium: between runs
 /// only, correct_materials).
 struct OnlineModelParams {
+  bool enabled = true;          // false: the model only runs along (the un-updated reference)
   double interval = 0.1;        // window of the cutting update [s]
   double cutting_gain = 1.0;    // fraction of the window's mean residual taken [-]
   double friction_gain = 1.0;   // fraction of the residual's slope taken [-]
   bool event_punctures = true;  // rule 1
+  bool hold_punctures = true;   // rule 1b
+  double hold_factor = 2.0;     // the hold raises a puncture force to at most this × its
+                                // initial value [-]
   bool friction = true;         // rule 3
 };
 
@@ -344,6 +352,7 @@ class ForceEventsAssistant : public Assistant {
   OnlineModelParams online_;
   std::vector<OnlineUpdate> online_updates_;
   std::vector<int> pending_;            // layers detected as punctured, intact in the model
+  std::vector<double> initial_puncture_;  // the model's puncture forces when attached [N]
   int win_layer_ = -1;                  // layer of the current windows (-1: none)
   std::vector<double> win_r_;           // cutting window: residuals [N]
   std::vector<double> fr_s_, fr_r_;     // friction window: insertion [m], compensated r [N]

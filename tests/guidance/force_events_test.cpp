@@ -8,7 +8,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <random>
+
+#include "sim/simulation.h"
 
 namespace acus::guidance {
 namespace {
@@ -321,6 +325,117 @@ TEST(ForceEventsAssistant, AStaleForceReadingSuspendsDetection) {
   ASSERT_FALSE(st.warnings.empty());
   EXPECT_NE(st.warnings.back().find("force sensor silent"), std::string::npos);
   EXPECT_EQ(a.trace().time.size(), 1u);  // the stale reading was not used
+}
+
+
+// The online update (OnlineModelParams) on a short FE insertion into one layer: the truth's
+// exact base force is the measurement; the method's model has the cutting force × 0.5 and the
+// friction × 1.5 of the truth's (the puncture × 0.8). The same model run along without updates
+// is the reference: with the updates its force RMS error against the measurement is lower, and
+// its cutting force has moved towards the truth's.
+struct FeBlock {
+  static sim::ModelParams params(double puncture, double cut, double friction) {
+    sim::ModelParams p;
+    p.phantom.size = {0.03, 0.03, 0.03};
+    p.phantom.layer_thickness = {0.03};
+    p.phantom.element_size = 0.006;
+    p.phantom.refined_size = 0.0015;
+    p.phantom.refine_radius = 0.003;
+    p.phantom.depth_size = 0.002;
+    sim::Material m;
+    m.name = "gel";
+    m.young_modulus = 25e3;
+    m.puncture_force = puncture;
+    m.cutting_force = cut;
+    m.friction = friction;
+    p.layers = {m};
+    p.solver.time_step = 0.01;
+    p.solver.gravity.setZero();
+    p.solver.start_at_equilibrium = false;
+    p.solver.tissue.refactor = sim::RefactorPolicy::EveryN;  // deterministic
+    p.needle.length = 0.1;
+    p.needle.beams = 10;
+    p.interaction.constraint_distance = 0.003;
+    return p;
+  }
+  static std::unique_ptr<sim::Simulation> make(double puncture, double cut, double friction,
+                                               const Pose& base) {
+    sim::ModelBuild b = build_model(params(puncture, cut, friction));
+    if (!b.model) return nullptr;
+    return std::make_unique<sim::Simulation>(std::move(*b.model), base);
+  }
+};
+
+TEST(ForceEventsAssistant, OnlineUpdatesLowerTheModelsForceErrorOnAShortInsertion) {
+  const double punct = 0.6, cut = 0.3, fric = 20.0;  // the truth's [N, N, N/m]
+  sim::ModelBuild probe = build_model(FeBlock::params(punct, cut, fric));
+  ASSERT_TRUE(probe.model);
+  const double top = probe.model->box_max.z(), speed = 0.01, depth = 0.014, standoff = 0.002;
+  const Eigen::Vector3d dir = -Eigen::Vector3d::UnitZ();
+  auto base = [&](double t) {
+    const double travel = std::min(speed * t, standoff + depth);
+    const Eigen::Vector3d tip(0.0002, 0.0001, top + standoff - travel);
+    return pose_from_z_axis(tip - dir * 0.1, dir);
+  };
+  auto truth = FeBlock::make(punct, cut, fric, base(0.0));
+  ASSERT_TRUE(truth);
+  ForceEventsParams fp;
+  fp.min_friction_span = friction_span_for(0.003);
+  const std::vector<sim::Material> plan = truth->model().layers;
+  ForceEventsAssistant online(fp, plan), fixed(fp, plan);
+  online.attach_model(FeBlock::make(0.8 * punct, 0.5 * cut, 1.5 * fric, base(0.0)));
+  OnlineModelParams off;
+  off.enabled = false;
+  fixed.attach_model(FeBlock::make(0.8 * punct, 0.5 * cut, 1.5 * fric, base(0.0)), off);
+  ASSERT_TRUE(online.model() && fixed.model());
+  const int steps = static_cast<int>((standoff + depth) / (speed * 0.01)) + 10;
+  for (int i = 1; i <= steps; ++i) {
+    const double t = 0.01 * i;
+    truth->step({base(t)});
+    ASSERT_FALSE(truth->paused()) << truth->last_report().problem;
+    Measurements m;
+    m.time = truth->state().time;
+    m.base_pose = base(t);
+    m.insertion = std::min(speed * t, standoff + depth);
+    m.insertion_direction = dir;
+    devices::FtSample s;
+    s.time = s.world_time = m.time;
+    s.frame = m.base_pose;
+    s.force = m.base_pose.linear().transpose() * truth->state().interaction.base_force;
+    m.base_force = s;
+    online.update(m);
+    fixed.update(m);
+  }
+  ASSERT_FALSE(online.model()->paused() || fixed.model()->paused());
+  if (std::getenv("ACUS_VERBOSE")) {
+    const ForceEventsTrace& tr = online.trace();
+    for (size_t i = 0; i < tr.force.size(); ++i) {
+      std::printf("t %.2f s %.2f mm f %.3f model %.3f e %.3f\n", tr.time[i], tr.insertion[i] * 1e3,
+                  tr.force[i], tr.model_force[i], tr.error[i]);
+    }
+    for (const auto& u : online.online_updates()) {
+      std::printf("update t %.2f %s %.3f -> %.3f\n", u.time, u.field.c_str(), u.before, u.after);
+    }
+  }
+  ASSERT_EQ(online.events().size(), 1u);  // the gel's puncture
+  EXPECT_TRUE(fixed.online_updates().empty());
+  EXPECT_FALSE(online.online_updates().empty());
+  auto rms = [](const ForceEventsTrace& tr) {
+    double s = 0.0;
+    for (size_t i = 0; i < tr.force.size(); ++i) {
+      s += (tr.model_force[i] - tr.force[i]) * (tr.model_force[i] - tr.force[i]);
+    }
+    return std::sqrt(s / static_cast<double>(tr.force.size()));
+  };
+  ASSERT_EQ(online.trace().model_force.size(), online.trace().force.size());
+  const double e_online = rms(online.trace()), e_fixed = rms(fixed.trace());
+  std::printf("force RMS error: online %.4f N, un-updated %.4f N, cutting %.3f N, friction %.1f N/m\n",
+              e_online, e_fixed, online.model()->model().layers[0].cutting_force,
+              online.model()->model().layers[0].friction);
+  EXPECT_LT(e_online, 0.7 * e_fixed);
+  // the un-updated model kept its layer; the updated one moved its cutting force towards the truth
+  EXPECT_EQ(fixed.model()->model().layers[0].cutting_force, 0.5 * cut);
+  EXPECT_LT(std::abs(online.model()->model().layers[0].cutting_force - cut), 0.5 * cut);
 }
 
 }  // namespace
