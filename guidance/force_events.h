@@ -271,7 +271,7 @@ struct OnlineModelParams {
   double cutting_gain = 1.0;    // fraction of the window's mean residual taken [-]
   double friction_gain = 1.0;   // fraction of the residual's slope taken [-]
   bool event_punctures = true;  // rule 1
-  bool hold_punctures = true;   // rule 1b
+  bool hold_punctures = false;  // rule 1b
   double hold_factor = 2.0;     // the hold raises a puncture force to at most this × its
                                 // initial value [-]
   bool friction = true;         // rule 3

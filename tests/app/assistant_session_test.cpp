@@ -111,6 +111,19 @@ TEST(Assistants, EveryMethodIsMadeFromAScenarioAndRunsInASession) {
   EXPECT_NE(error.find("dorileo-steering"), std::string::npos) << error;
 }
 
+// force-events runs its own model simulation along the session's insertion (issue 7 item 5)
+// and shows its prediction: the model's force, the force at which its next layer gives way
+TEST(Assistants, ForceEventsShowsItsOnlineModelsForce) {
+  std::string error;
+  auto session = Session::create(small("[assistant]\nmethod = \"force-events\"\n"), &error);
+  ASSERT_TRUE(session) << error;
+  session->run_until(0.5);
+  const std::string& text = session->status().assistance.suggestion.text;
+  EXPECT_NE(text.find("model force"), std::string::npos) << text;
+  EXPECT_NE(text.find("gives way at"), std::string::npos) << text;
+  EXPECT_NE(text.find("online updates"), std::string::npos) << text;
+}
+
 TEST(Assistants, SwitchingTheMethodRestartsTheSession) {
   std::string error;
   auto session = Session::create(small(""), &error);

@@ -1,5 +1,5 @@
 // `acus experiment force-events` (seed 002), reduced: one case (constraint distance 5 mm), one
-// run, no model correction. The full protocol runs with `acus experiment force-events`.
+// run, no offline model correction (the online one runs). The full protocol runs with `acus experiment force-events`.
 
 #include <gtest/gtest.h>
 
@@ -44,6 +44,10 @@ TEST(ForceEventsExperiment, DetectsEveryLayerWithinTheSeedsBandAndIsDeterministi
   EXPECT_EQ(metric(a, "cd5_true_punctures"), 4.0);
   // the mismatched model's force differs from the measured one
   EXPECT_GT(metric(a, "cd5_model_force_rms_initial_n"), 0.05);
+  // the model updated online during the insertion (guidance::OnlineModelParams) follows the
+  // measured force more closely than the same model without updates (the initial one)
+  EXPECT_GT(metric(a, "cd5_online_updates"), 0.0);
+  EXPECT_LT(metric(a, "cd5_model_force_rms_online_n"), metric(a, "cd5_model_force_rms_initial_n"));
   EXPECT_TRUE(a.warnings.empty()) << a.warnings.front();
 
   ASSERT_EQ(experiments::run_force_events_protocol(smoke(), b, &error), kExitOk) << error;

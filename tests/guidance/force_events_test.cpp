@@ -329,8 +329,9 @@ TEST(ForceEventsAssistant, AStaleForceReadingSuspendsDetection) {
 
 
 // The online update (OnlineModelParams) on a short FE insertion into one layer: the truth's
-// exact base force is the measurement; the method's model has the cutting force × 0.5 and the
-// friction × 1.5 of the truth's (the puncture × 0.8). The same model run along without updates
+// exact base force is the measurement; the method's model has the puncture force × 1.3 (it
+// would give way late: rule 1 makes it give way at the detection), the cutting force × 0.5
+// (rule 2) and the friction × 1.5 of the truth's. The same model run along without updates
 // is the reference: with the updates its force RMS error against the measurement is lower, and
 // its cutting force has moved towards the truth's.
 struct FeBlock {
@@ -383,10 +384,10 @@ TEST(ForceEventsAssistant, OnlineUpdatesLowerTheModelsForceErrorOnAShortInsertio
   fp.min_friction_span = friction_span_for(0.003);
   const std::vector<sim::Material> plan = truth->model().layers;
   ForceEventsAssistant online(fp, plan), fixed(fp, plan);
-  online.attach_model(FeBlock::make(0.8 * punct, 0.5 * cut, 1.5 * fric, base(0.0)));
+  online.attach_model(FeBlock::make(1.3 * punct, 0.5 * cut, 1.5 * fric, base(0.0)));
   OnlineModelParams off;
   off.enabled = false;
-  fixed.attach_model(FeBlock::make(0.8 * punct, 0.5 * cut, 1.5 * fric, base(0.0)), off);
+  fixed.attach_model(FeBlock::make(1.3 * punct, 0.5 * cut, 1.5 * fric, base(0.0)), off);
   ASSERT_TRUE(online.model() && fixed.model());
   const int steps = static_cast<int>((standoff + depth) / (speed * 0.01)) + 10;
   for (int i = 1; i <= steps; ++i) {
