@@ -9,6 +9,10 @@
 //      assistant (guidance/force_events.h) runs on those measurements once per dt = 10 ms. The
 //      world is deterministic for a given base trajectory, so replaying it with new sensor
 //      noise is the same as re-running it, at a quarter of the cost;
+//   2b. online: the method's own simulation (the scenario's layers off by the mismatch factors)
+//      runs along run 0's insertion inside the assistant, its layers' interaction law updated
+//      between its steps (guidance::OnlineModelParams); its force RMS error against the
+//      measured force is the online column;
 //   3. the method's own simulation (the scenario's layers off by the mismatch factors) is run
 //      along the same commanded trajectory; its force is compared with the measured one, the
 //      estimates of run 0 correct its layers (correct_materials), and it is rebuilt and run
@@ -328,7 +332,7 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
     // its force at each sample came from parameters learned on earlier samples only
     double online_rms = 0.0, online_param_err = 0.0;
     std::vector<double> online_force;
-    size_t online_updates = 0;
+    size_t online_updates = 0, online_friction_updates = 0;
     {
       Scenario ms = *s;
       ms.model.layers = model_layers;
@@ -342,6 +346,9 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       online_rms = rms_difference(tr.model_force, tr.force);
       online_force = tr.model_force;
       online_updates = on.assistant->online_updates().size();
+      for (const guidance::OnlineUpdate& u : on.assistant->online_updates()) {
+        online_friction_updates += u.field == "friction" ? 1 : 0;
+      }
       online_param_err = parameter_error(on.assistant->model()->model().layers, truth_layers);
       if (on.assistant->model()->paused()) {
         result.warnings.push_back(cs.label + ": the online model simulation paused: " +
@@ -425,6 +432,8 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
     result.metrics.push_back({key + "_model_force_rms_online_n", online_rms});
     result.metrics.push_back({key + "_model_parameter_rms_rel_error_online", online_param_err});
     result.metrics.push_back({key + "_online_updates", static_cast<double>(online_updates)});
+    result.metrics.push_back(
+        {key + "_online_friction_updates", static_cast<double>(online_friction_updates)});
 
     // plots of the case
     if (!p.out_dir.empty()) {
@@ -526,8 +535,10 @@ int run_force_events_protocol(const ForceEventsProtocol& p, ExperimentResult& re
       fmt("%.2f", p.mismatch.cutting_force) + ", friction × " + fmt("%.2f", p.mismatch.friction) +
       " of the truth's; the estimates of run 0 correct it against the same estimator run on the "
       "model's own force (forces and friction by the difference, E by the ratio of the RLS "
-      "stiffnesses), and it is rebuilt "
-      "(sim::Model is immutable) and re-run along the same commanded insertion.");
+      "stiffnesses), and it is rebuilt and re-run along the same commanded insertion (E is in "
+      "the tissue's factor). Online, the same mismatched model runs along run 0's insertion and "
+      "its current layer's puncture force, cutting force and friction are updated between its "
+      "steps (sim::Simulation::set_layer_interaction): its error is the online column.");
   return kExitOk;
 }
 

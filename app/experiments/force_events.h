@@ -3,7 +3,8 @@
 // force sensor and the robot's insertion reading during insertions through skin, fat, muscle
 // and liver at dt = 10 ms, for constraint distances of 5, 10 and 20 mm; the detection delay
 // per layer against the seed's table, false detections, missed layers; and the parametrisation
-// of the method's own (mismatched) simulation from the estimates.
+// of the method's own (mismatched) simulation from the estimates, between runs (offline) and
+// during run 0's insertion (online).
 
 #include <array>
 #include <cstdint>
