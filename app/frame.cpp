@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <iostream>
 #include <memory>
@@ -80,6 +81,11 @@ struct ViewState {
   render::OrbitCamera camera;
   render::DrawOptions options;
   PanelLayout layout;
+  // the automatic stress range of these node stresses (a percentile: O(n), so only when the
+  // published stresses changed)
+  std::vector<float> range_of;
+  float range = 0.0f;
+  bool range_valid = false;
 };
 
 // The GL textures of the CT slice views (ImGui's image API draws them): one per view, RGBA
@@ -146,7 +152,14 @@ ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::
   const UiLayout layout = compute_layout(display.x, display.y);
   fit_camera_to_layout(layout, v.camera);
   if (v.options.von_mises_auto) {
-    v.options.von_mises_max = render::auto_stress_range(f.snapshot->node_von_mises);
+    const std::vector<float>& vm = f.snapshot->node_von_mises;
+    if (!v.range_valid || v.range_of.size() != vm.size() ||
+        (!vm.empty() && std::memcmp(vm.data(), v.range_of.data(), vm.size() * sizeof(float)) != 0)) {
+      v.range = render::auto_stress_range(vm);
+      v.range_of = vm;
+      v.range_valid = true;
+    }
+    v.options.von_mises_max = v.range;
   }
   const ControlRequests r = draw_controls(f, v.options);
   const PanelRequests pr = draw_panels(f, v.options, v.layout);
@@ -247,6 +260,12 @@ int write_ui_png(const UiFrame& f, int width, int height, const std::string& png
 
 int time_offscreen_frames(Session& session, int width, int height, int frames,
                           std::vector<double>* seconds, std::string* error) {
+  return time_ui_frames({frame_of(session)}, width, height, frames, seconds, error);
+}
+
+int time_ui_frames(const std::vector<UiFrame>& states, int width, int height, int frames,
+                   std::vector<double>* seconds, std::string* error) {
+  if (states.empty()) return 0;
   auto context = OffscreenContext::create(width, height, error);
   if (!context) return 1;
   auto renderer = make_renderer(&OffscreenContext::get_proc, error);
@@ -260,17 +279,18 @@ int time_offscreen_frames(Session& session, int width, int height, int frames,
   io.DisplaySize = ImVec2(static_cast<float>(width), static_cast<float>(height));
   io.DeltaTime = 1.0f / 60.0f;
   ViewState v;
-  frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), session.snapshot(), v.camera);
-  const UiFrame f = frame_of(session);
+  frame_tissue(compute_layout(io.DisplaySize.x, io.DisplaySize.y), *states.front().snapshot,
+               v.camera);
   std::vector<render::Marker> markers;
   std::vector<render::PathOverlay> paths;
   using Clock = std::chrono::steady_clock;
   for (int frame = 0; frame < frames; ++frame) {
+    const UiFrame& f = states[static_cast<size_t>(frame) % states.size()];
     const auto t0 = Clock::now();
     imgui_gl3_new_frame();
     ImGui::NewFrame();
     build_frame(f, v, markers, paths);
-    draw_frame(*renderer, session.snapshot(), v, markers, paths, width, height);
+    draw_frame(*renderer, *f.snapshot, v, markers, paths, width, height);
     render::gl::Finish();
     if (seconds) seconds->push_back(std::chrono::duration<double>(Clock::now() - t0).count());
   }

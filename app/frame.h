@@ -33,6 +33,12 @@ int write_ui_png(const UiFrame& frame, int width, int height, const std::string&
 int time_offscreen_frames(Session& session, int width, int height, int frames,
                           std::vector<double>* seconds, std::string* error);
 
+/// The same for made-up states (tests/bench/frame_profile.cpp): frame i shows
+/// `states[i % states.size()]` (status, snapshot and scenario set), so alternating states time
+/// what a new simulation publication costs the UI; the camera is framed on the first.
+int time_ui_frames(const std::vector<UiFrame>& states, int width, int height, int frames,
+                   std::vector<double>* seconds, std::string* error);
+
 /// Opens the window and runs the session in real time on its own simulation thread
 /// (app/sim_runner.h) until the window is closed: left drag orbits, right or middle drag pans,
 /// the wheel zooms, Space starts/pauses, F frames the tissue, 1-5 pick the camera presets

@@ -153,15 +153,25 @@ std::optional<SlicePick> draw_slice_view(const char* title, const char* axis_nam
     render::Plane cut;
     cut.normal = plane.normal.cast<float>();
     cut.point = plane.origin.cast<float>() + 1e-5f * cut.normal;  // off grid planes (see cut_plane)
-    thread_local render::Section section;
-    render::cut_section(s, cut, section);
+    // one cache per view: recomputed (through the mesh's spatial index) only when the
+    // snapshot or the plane changed
+    thread_local render::SectionCache caches[3];
+    const render::Section& section = caches[std::clamp(slot, 0, 2)].cut(s, cut);
     const float stress_scale = options.von_mises_max > 0.0f ? 1.0f / options.von_mises_max : 0.0f;
     const ImVec2 white_uv = ImGui::GetFontTexUvWhitePixel();
-    int triangles = 0;
-    for (const auto& poly : section.polygons) triangles += poly.count - 2;
-    if (triangles > 0) {
+    // in batches that keep ImGui's 16-bit indices in range (it starts a new vertex offset at
+    // a reservation that would overflow them)
+    constexpr int kBatch = 8192;  // triangles
+    size_t next = 0;
+    while (next < section.polygons.size()) {
+      int triangles = 0;
+      size_t end = next;
+      while (end < section.polygons.size() && triangles < kBatch) {
+        triangles += section.polygons[end++].count - 2;
+      }
       draw->PrimReserve(3 * triangles, 3 * triangles);
-      for (const auto& poly : section.polygons) {
+      for (; next < end; ++next) {
+        const auto& poly = section.polygons[next];
         for (int k = 1; k + 1 < poly.count; ++k) {
           for (int j : {0, k, k + 1}) {
             const render::SectionVertex& v = section.vertices[static_cast<size_t>(poly.first + j)];

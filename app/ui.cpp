@@ -328,6 +328,12 @@ void scene_panel(const UiFrame& f, const render::DrawOptions& options) {
   const Eigen::Vector3d size = s.box_max - s.box_min;
   ImGui::Text("block %.0f x %.0f x %.0f mm, %zu nodes", units::to_mm(size.x()),
               units::to_mm(size.y()), units::to_mm(size.z()), s.nodes.size());
+  if (topo != nullptr && options.max_surface_triangles > 0 &&
+      topo->triangles.size() > options.max_surface_triangles) {
+    // a huge mesh: the 3D view draws a vertex-clustered surface (render/decimate.h)
+    ImGui::TextColored(ImVec4(1.0f, 0.8f, 0.3f, 1.0f), "3D view decimated (%zuk triangles)",
+                       (topo->triangles.size() + 500) / 1000);
+  }
   ImGui::Text("needle %.2f mm, %zu nodes", units::to_mm(2.0 * static_cast<double>(s.needle_radius)),
               s.needle.size());
   ImGui::End();

@@ -4,6 +4,7 @@ add_library(acus_render
   gl_api.cpp
   colormap.cpp
   section.cpp
+  decimate.cpp
   renderer.cpp
 )
 target_link_libraries(acus_render PUBLIC acus_sim)

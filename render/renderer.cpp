@@ -7,9 +7,11 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <iterator>
 #include <numbers>
 
+#include "render/decimate.h"
 #include "render/gl_api.h"
 
 // [SECTION] camera
@@ -451,6 +453,13 @@ struct Mesh {
 // ---------------------------------------------------------------------------------------------
 // [SECTION] geometry builders (tissue, needle tube, sphere)
 
+/// Whether two vectors hold the same bytes (a snapshot's nodes against the uploaded ones).
+template <class T>
+bool same_bytes(const std::vector<T>& a, const std::vector<T>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
+}
+
 /// Node-to-triangle adjacency of a surface (compressed rows), built once per topology.
 struct Adjacency {
   std::vector<int> offsets;    // node i's triangles are tris[offsets[i] .. offsets[i+1])
@@ -726,7 +735,28 @@ struct Renderer::Impl {
   GLint u_top = -1, u_bottom = -1;
   GLuint empty_vao = 0;  // the background triangle has no attributes, but core GL needs a VAO
   Mesh tissue, needle, sphere, cut, driver, paths;
-  Section section;  // the last cut face
+  SectionCache cut_cache;            // the cut face's section, recomputed when it changes
+  const Section* section = nullptr;  // the last cut face (null: none)
+  Section no_section;
+  bool cut_uploaded = false;         // r.cut holds cut_cache's section at cut_scale
+  float cut_scale = 0.0f;
+
+  // the tissue surface as uploaded: rebuilt when any of these changes
+  struct {
+    std::shared_ptr<const sim::SurfaceTopology> topology;
+    std::vector<Eigen::Vector3f> nodes;
+    std::vector<float> von_mises;
+    TissueColoring coloring = TissueColoring::Layer;
+    bool smooth = false;
+    float von_mises_max = 0.0f;
+    std::vector<Eigen::Vector3f> layer_colors;
+    size_t budget = 0;
+    bool valid = false;
+  } uploaded;
+  std::unique_ptr<SurfaceDecimator> decimator;  // when the surface is over its budget
+  sim::Snapshot decimated;                      // its last output
+  Adjacency decimated_adjacency;                // of decimator's triangles
+  Renderer::SurfaceStats surface;
 
   // multisampled target, resolved through a single-sampled one (a multisample blit straight
   // into the default framebuffer requires identical formats, which a window may not have)
@@ -864,7 +894,11 @@ Renderer::~Renderer() {
   if (r.background != 0) gl::DeleteProgram(r.background);
 }
 
-const Section& Renderer::last_section() const { return impl_->section; }
+const Section& Renderer::last_section() const {
+  return impl_->section ? *impl_->section : impl_->no_section;
+}
+
+const Renderer::SurfaceStats& Renderer::last_surface() const { return impl_->surface; }
 
 void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
                     const std::vector<Marker>& markers, const DrawOptions& options, int width,
@@ -1045,24 +1079,28 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
 
   // tissue last: the cut face (opaque, unlit colour map), then the clipped surface:
   // translucent back faces, then front faces over them (exact for a convex block)
-  r.section.vertices.clear();
-  r.section.polygons.clear();
+  r.section = nullptr;
+  r.surface = {};
   if (options.show_tissue && snapshot.topology && !snapshot.topology->triangles.empty()) {
     const std::optional<Plane> plane = cut_plane(snapshot, camera, options.cut);
     const bool clip = plane.has_value() && !snapshot.topology->tets.empty();
     const float stress_scale = options.von_mises_max > 0.0f ? 1.0f / options.von_mises_max : 0.0f;
     if (clip) {
-      cut_section(snapshot, *plane, r.section);
-      r.vertices.clear();
-      for (const SectionPolygon& poly : r.section.polygons) {
-        for (int k = 1; k + 1 < poly.count; ++k) {
-          for (int j : {0, k, k + 1}) {
-            const SectionVertex& v = r.section.vertices[static_cast<size_t>(poly.first + j)];
-            r.vertices.push_back({v.position, plane->normal, viridis(v.von_mises * stress_scale)});
+      r.section = &r.cut_cache.cut(snapshot, *plane);
+      if (r.cut_cache.recomputed() || !r.cut_uploaded || stress_scale != r.cut_scale) {
+        r.vertices.clear();
+        for (const SectionPolygon& poly : r.section->polygons) {
+          for (int k = 1; k + 1 < poly.count; ++k) {
+            for (int j : {0, k, k + 1}) {
+              const SectionVertex& v = r.section->vertices[static_cast<size_t>(poly.first + j)];
+              r.vertices.push_back({v.position, plane->normal, viridis(v.von_mises * stress_scale)});
+            }
           }
         }
+        r.cut.upload(r.vertices, nullptr, GL_STREAM_DRAW);
+        r.cut_uploaded = true;
+        r.cut_scale = stress_scale;
       }
-      r.cut.upload(r.vertices, nullptr, GL_STREAM_DRAW);
       gl::Uniform1f(r.u.unlit, 1.0f);
       r.set_material(Eigen::Vector3f::Ones(), 1.0f, 0.0f);
       r.cut.draw();
@@ -1073,13 +1111,50 @@ void Renderer::draw(const sim::Snapshot& snapshot, const OrbitCamera& camera,
       gl::Uniform4fv(r.u.clip, 1, c.data());
       gl::Enable(GL_CLIP_DISTANCE0);
     }
-    if (r.topology != snapshot.topology || r.topology_nodes != snapshot.nodes.size()) {
-      r.topology = snapshot.topology;
-      r.topology_nodes = snapshot.nodes.size();
-      r.adjacency = build_adjacency(*r.topology, r.topology_nodes);
+    // the surface: rebuilt (decimated over the budget) only when what it shows changed
+    auto& up = r.uploaded;
+    const bool stress_colours = options.coloring == TissueColoring::VonMises;
+    const bool same_nodes = same_bytes(up.nodes, snapshot.nodes);
+    const bool same_stress = !stress_colours || same_bytes(up.von_mises, snapshot.node_von_mises);
+    const size_t budget = options.max_surface_triangles;
+    const size_t triangles = snapshot.topology->triangles.size();
+    const bool decimate = budget > 0 && triangles > budget;
+    r.surface.triangles = triangles;
+    r.surface.decimated = decimate;
+    if (!(up.valid && up.topology == snapshot.topology && same_nodes && same_stress &&
+          up.coloring == options.coloring && up.smooth == options.smooth_shading &&
+          (!stress_colours || up.von_mises_max == options.von_mises_max) &&
+          up.layer_colors == options.layer_colors && up.budget == budget)) {
+      if (decimate) {
+        const bool fresh = !r.decimator || !r.decimator->fits(snapshot, budget);
+        if (fresh) r.decimator = std::make_unique<SurfaceDecimator>(snapshot, budget);
+        r.decimator->apply(snapshot, r.decimated);
+        if (fresh) {
+          r.decimated_adjacency = build_adjacency(*r.decimated.topology, r.decimated.nodes.size());
+        }
+        build_tissue(r.decimated, r.decimated_adjacency, options, r.face_normals, r.vertices);
+      } else {
+        r.decimator.reset();
+        if (r.topology != snapshot.topology || r.topology_nodes != snapshot.nodes.size()) {
+          r.topology = snapshot.topology;
+          r.topology_nodes = snapshot.nodes.size();
+          r.adjacency = build_adjacency(*r.topology, r.topology_nodes);
+        }
+        build_tissue(snapshot, r.adjacency, options, r.face_normals, r.vertices);
+      }
+      r.tissue.upload(r.vertices, nullptr, GL_STREAM_DRAW);
+      up.topology = snapshot.topology;
+      up.nodes = snapshot.nodes;
+      up.von_mises = stress_colours ? snapshot.node_von_mises : std::vector<float>{};
+      up.coloring = options.coloring;
+      up.smooth = options.smooth_shading;
+      up.von_mises_max = options.von_mises_max;
+      up.layer_colors = options.layer_colors;
+      up.budget = budget;
+      up.valid = true;
+      r.surface.rebuilt = true;
     }
-    build_tissue(snapshot, r.adjacency, options, r.face_normals, r.vertices);
-    r.tissue.upload(r.vertices, nullptr, GL_STREAM_DRAW);
+    r.surface.drawn = static_cast<size_t>(r.tissue.count) / 3;
     const float alpha = std::clamp(options.tissue_opacity, 0.0f, 1.0f);
     r.set_material(Eigen::Vector3f::Ones(), alpha, 0.12f);
     if (alpha >= 0.999f) {

@@ -4,8 +4,12 @@
 // create. GL calls go through gl_api.h, so
 // render::load_gl() must have succeeded for the context before a Renderer is created.
 //
-// Geometry is uploaded every frame (the tissue deforms every step); shaders and static meshes
-// are built once. Colours are RGB in [0, 1].
+// The tissue surface and the cut face are rebuilt and uploaded when the snapshot (node positions,
+// stresses), the plane or the colouring changed since the last frame, so a paused or slow
+// simulation costs the UI no geometry work; the cut goes through a spatial index built once per
+// mesh (render/section.h), and a surface over DrawOptions::max_surface_triangles is drawn
+// decimated (render/decimate.h). Needle, driver and overlays are uploaded every frame (they are
+// small); shaders and static meshes are built once. Colours are RGB in [0, 1].
 
 #include <Eigen/Core>
 #include <memory>
@@ -126,6 +130,9 @@ struct DrawOptions {
   Eigen::Vector3f background_top{0.30f, 0.34f, 0.40f};     // gradient colour at the top
   Eigen::Vector3f background_bottom{0.12f, 0.13f, 0.16f};  // gradient colour at the bottom
   std::vector<Eigen::Vector3f> layer_colors;  // per-layer override; empty = layer_color()
+  size_t max_surface_triangles = 100000;  // triangle budget of the tissue surface (boundary and
+                                          // interfaces): a larger one is drawn decimated
+                                          // (render/decimate.h); 0 = no budget
 };
 
 /// The colour of layer `index` named `name`: a tissue-like colour for common names (skin, fat,
@@ -163,6 +170,15 @@ class Renderer {
             const DrawOptions& options, int width, int height);
   /// The section the last draw() showed as its cut face (empty when the cut was off).
   const Section& last_section() const;
+  /// What the last draw() did with the tissue surface.
+  struct SurfaceStats {
+    size_t triangles = 0;    // of the snapshot's surface (boundary and interfaces)
+    size_t drawn = 0;        // drawn (fewer when decimated)
+    bool decimated = false;  // over options.max_surface_triangles: vertex-clustered
+    bool rebuilt = false;    // the vertices were rebuilt and uploaded (the snapshot, the
+                             // colouring or the budget changed since the frame before)
+  };
+  const SurfaceStats& last_surface() const;
 
  private:
   struct Impl;

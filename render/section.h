@@ -6,6 +6,8 @@
 // boundary on the plane. The 3D view draws it as the cut face; the slice views draw it in 2D.
 
 #include <Eigen/Core>
+#include <array>
+#include <memory>
 #include <vector>
 
 #include "sim/snapshot.h"
@@ -55,6 +57,78 @@ struct Section {
 /// side, so a tetrahedron touching the plane with a face or an edge yields no polygon. Without
 /// a topology or tetrahedra the section is empty.
 void cut_section(const sim::Snapshot& snapshot, const Plane& plane, Section& out);
+
+/// A bounding-volume hierarchy over a topology's tetrahedra and triangles, built once per mesh
+/// on reference node positions (those of the snapshot it was built from), so that a cut visits
+/// only the elements the plane can reach instead of every tetrahedron. The elements' reference
+/// boxes are grown by the largest node displacement since the reference (computed per cut, one
+/// pass over the nodes): a deformed element lies inside its grown box, so no cut element is
+/// missed, and cut() gives exactly cut_section()'s section (the same polygons and segments in
+/// the same order). When the nodes have moved by more than a twentieth of the mesh's size the
+/// index rebuilds itself on the current positions.
+class SectionIndex {
+ public:
+  /// Builds the index for `snapshot`'s topology at its nodes (O(n log n) in the elements).
+  explicit SectionIndex(const sim::Snapshot& snapshot);
+  /// The snapshot has the topology and node count the index was built for.
+  bool fits(const sim::Snapshot& snapshot) const;
+  /// cut_section(snapshot, plane, out) through the index; `snapshot` must fit().
+  void cut(const sim::Snapshot& snapshot, const Plane& plane, Section& out);
+  /// Tetrahedra the last cut() examined (for tests and benchmarks).
+  size_t last_candidates() const { return last_candidates_; }
+  /// How many times the index was built (1 + the rebuilds after large displacements).
+  int builds() const { return builds_; }
+
+ private:
+  struct Node {
+    Eigen::Vector3f lo, hi;  // box of the elements under the node, at the reference [m]
+    int first = 0;           // leaf: elements order[first .. first + count); inner: children
+    int count = 0;           // at first (left) and `right`; count = 0 marks an inner node
+    int right = 0;
+  };
+  struct Tree {
+    std::vector<Node> nodes;
+    std::vector<int> order;  // element indices, grouped by leaf
+  };
+  void build(const sim::Snapshot& snapshot);
+  template <size_t K>
+  static Tree build_tree(const std::vector<std::array<int, K>>& elements,
+                         const std::vector<Eigen::Vector3f>& nodes);
+  static void query(const Tree& tree, const Plane& plane, float margin, std::vector<int>& out);
+
+  std::shared_ptr<const sim::SurfaceTopology> topology_;
+  std::vector<Eigen::Vector3f> reference_;  // node positions the boxes were computed at [m]
+  float rebuild_distance_ = 0.0f;           // displacement that triggers a rebuild [m]
+  Tree tets_, triangles_;
+  std::vector<int> candidates_;  // scratch
+  size_t last_candidates_ = 0;
+  int builds_ = 0;
+};
+
+/// The section of the last snapshot and plane it was asked for, recomputed (through a shared
+/// SectionIndex) only when the plane, the topology, the node positions or the stresses change:
+/// a paused or slow simulation costs the UI no cut per frame.
+class SectionCache {
+ public:
+  /// The section of `snapshot` by `plane` (valid until the next call).
+  const Section& cut(const sim::Snapshot& snapshot, const Plane& plane);
+  /// Whether the last cut() computed the section (false: it reused the previous one).
+  bool recomputed() const { return recomputed_; }
+
+ private:
+  std::shared_ptr<SectionIndex> index_;
+  std::shared_ptr<const sim::SurfaceTopology> topology_;
+  std::vector<Eigen::Vector3f> nodes_;
+  std::vector<float> von_mises_;
+  Plane plane_;
+  bool valid_ = false;
+  bool recomputed_ = false;
+  Section section_;
+};
+
+/// The SectionIndex of `snapshot`'s mesh, shared by every SectionCache of the process (the 3D
+/// view and the slice views cut the same mesh): built on the first call for a topology.
+std::shared_ptr<SectionIndex> shared_section_index(const sim::Snapshot& snapshot);
 
 /// Area of a section's polygons [m^2] (for tests: a plane through a box gives its cross-section).
 double section_area(const Section& section);

@@ -16,7 +16,7 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-std::shared_ptr<const SurfaceTopology> make_topology(const Model& m) {
+std::shared_ptr<const SurfaceTopology> make_topology_impl(const Model& m) {
   auto t = std::make_shared<SurfaceTopology>();
   t->triangles.reserve(m.surface.size());
   t->triangle_layer.reserve(m.surface.size());
@@ -53,6 +53,10 @@ std::shared_ptr<const SurfaceTopology> make_topology(const Model& m) {
 
 }  // namespace
 
+std::shared_ptr<const SurfaceTopology> make_surface_topology(const Model& model) {
+  return make_topology_impl(model);
+}
+
 State make_rest_state(const Model& model, const Pose& needle_base) {
   State s;
   s.x = model.mesh.nodes;
@@ -69,7 +73,7 @@ State make_rest_state(const Model& model, const Pose& needle_base) {
 
 Simulation::Simulation(Model model, const Pose& initial_base)
     : model_(std::move(model)), initial_base_(initial_base) {
-  topology_ = make_topology(model_);
+  topology_ = make_surface_topology(model_);
   stages_.reserve(8);
   start();
 }

@@ -41,6 +41,11 @@ struct StepReport {
   bool constraint_converged = true;  // false: the PGS hit its iteration cap (flagged, not fatal)
 };
 
+/// The surface topology a Simulation publishes in its snapshots for `model` (boundary
+/// triangles, then the inner layer interfaces; every tetrahedron with its layer). Public for
+/// tools that draw a model without simulating it (tests/bench/frame_profile.cpp).
+std::shared_ptr<const SurfaceTopology> make_surface_topology(const Model& model);
+
 /// The simulation.
 class Simulation {
  public:

@@ -39,7 +39,8 @@ acus_test(imaging_tests  # issue 8: simulated CT, export, segmentation and regis
           app/ct_imaging_test.cpp
   LIBS acus_app_core acus::gdcm)
 add_dependencies(imaging_tests acus)
-acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
+acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp render/huge_mesh_test.cpp
+          LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp

@@ -32,3 +32,9 @@ target_compile_definitions(acus_teleop_bench PRIVATE ACUS_SOURCE_DIR="${PROJECT_
 # profiling (callgrind): build/tests/bench/acus_needle_profile SCENARIO --help
 add_executable(acus_needle_profile needle_profile.cpp)
 target_link_libraries(acus_needle_profile PRIVATE acus_sim acus_app_core)
+
+# The UI frame (3D view, panels, slice views, offscreen) of a scenario's mesh in made-up states,
+# without simulating it (issue 5, a huge mesh; not part of ctest):
+# build/tests/bench/acus_frame_profile tests/bench/scenarios/frame-300k.toml --frames 20
+add_executable(acus_frame_profile frame_profile.cpp)
+target_link_libraries(acus_frame_profile PRIVATE acus_sim acus_app_core PkgConfig::IMGUI)
