@@ -7,7 +7,10 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <atomic>
+#include <chrono>
 #include <mutex>
+#include <thread>
 
 namespace acus::render {
 
@@ -289,16 +292,47 @@ void SectionIndex::cut(const sim::Snapshot& s, const Plane& plane, Section& out)
 // ---------------------------------------------------------------------------------------------
 // SectionCache
 
-std::shared_ptr<SectionIndex> shared_section_index(const sim::Snapshot& s) {
+namespace {
+// One index being built or built, for one topology.
+struct IndexJob {
+  std::shared_ptr<const sim::SurfaceTopology> topology;
+  size_t nodes = 0;
+  std::atomic<bool> ready{false};
+  std::shared_ptr<SectionIndex> index;  // set before `ready`
+};
+}  // namespace
+
+std::shared_ptr<SectionIndex> shared_section_index(const sim::Snapshot& s, bool wait) {
   static std::mutex mutex;
-  static std::weak_ptr<SectionIndex> last;
-  std::lock_guard<std::mutex> lock(mutex);
-  std::shared_ptr<SectionIndex> index = last.lock();
-  if (!index || !index->fits(s)) {
-    index = std::make_shared<SectionIndex>(s);
-    last = index;
+  static std::shared_ptr<IndexJob> job;
+  std::shared_ptr<IndexJob> current;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    if (!job || job->topology != s.topology || job->nodes != s.nodes.size()) {
+      job = std::make_shared<IndexJob>();
+      job->topology = s.topology;
+      job->nodes = s.nodes.size();
+      if (wait) {
+        job->index = std::make_shared<SectionIndex>(s);
+        job->ready = true;
+      } else {
+        // on a worker thread (a second or more for millions of tetrahedra), from a copy of the
+        // nodes; nothing waits for it (a newer mesh simply replaces the job)
+        sim::Snapshot copy;
+        copy.topology = s.topology;
+        copy.nodes = s.nodes;
+        std::thread([j = job, c = std::move(copy)] {
+          j->index = std::make_shared<SectionIndex>(c);
+          j->ready = true;
+        }).detach();
+      }
+    }
+    current = job;
   }
-  return index;
+  if (current->ready) return current->index;
+  if (!wait) return nullptr;
+  while (!current->ready) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  return current->index;
 }
 
 namespace {
@@ -326,8 +360,12 @@ const Section& SectionCache::cut(const sim::Snapshot& s, const Plane& plane) {
     cut_section(s, plane, section_);  // empty, cleared
     return section_;
   }
-  if (!index_ || !index_->fits(s)) index_ = shared_section_index(s);
-  index_->cut(s, plane, section_);
+  if (!index_ || !index_->fits(s)) index_ = shared_section_index(s, /*wait=*/false);
+  if (index_) {
+    index_->cut(s, plane, section_);
+  } else {
+    cut_section(s, plane, section_);  // while the index is being built
+  }
   return section_;
 }
 

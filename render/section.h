@@ -106,7 +106,7 @@ class SectionIndex {
 };
 
 /// The section of the last snapshot and plane it was asked for, recomputed (through a shared
-/// SectionIndex) only when the plane, the topology, the node positions or the stresses change:
+/// SectionIndex, or by brute force while that is being built) only when the plane, the topology, the node positions or the stresses change:
 /// a paused or slow simulation costs the UI no cut per frame.
 class SectionCache {
  public:
@@ -127,8 +127,10 @@ class SectionCache {
 };
 
 /// The SectionIndex of `snapshot`'s mesh, shared by every SectionCache of the process (the 3D
-/// view and the slice views cut the same mesh): built on the first call for a topology.
-std::shared_ptr<SectionIndex> shared_section_index(const sim::Snapshot& snapshot);
+/// view and the slice views cut the same mesh), built on the first call for a topology: with
+/// `wait`, on the calling thread; without, on a worker thread, returning null until it is
+/// ready (SectionCache then cuts by brute force, so the UI never waits for the build).
+std::shared_ptr<SectionIndex> shared_section_index(const sim::Snapshot& snapshot, bool wait);
 
 /// Area of a section's polygons [m^2] (for tests: a plane through a box gives its cross-section).
 double section_area(const Section& section);

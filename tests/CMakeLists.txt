@@ -44,6 +44,7 @@ acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp 
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp
+          app/huge_mesh_screenshot_test.cpp
           app/experiment_test.cpp app/force_events_experiment_test.cpp
           app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
           app/dorileo_experiment_test.cpp

@@ -25,6 +25,7 @@
 #include "app/frame.h"
 #include "app/scenario.h"
 #include "app/session.h"
+#include "render/section.h"
 #include "sim/model.h"
 #include "sim/simulation.h"
 
@@ -139,6 +140,35 @@ int main(int argc, char** argv) {
               static_cast<long>(b.model->mesh.nodes.cols()), topology->tets.size(),
               topology->triangles.size());
   std::printf("model %.2f s, topology %.2f s\n", model_s, topology_s);
+  {
+    // the CPU side of one cut (the 3D view's and each slice view's), medians of 5: brute force
+    // over every tetrahedron, through the index (after its one-off build), and a cache hit
+    acus::render::Plane plane;
+    plane.point = Eigen::Vector3f(1e-5f, 0.0f, 0.0f);  // off the grid planes, as the views do
+    acus::render::Section section;
+    auto median_of_5 = [](auto&& f) {
+      std::vector<double> t;
+      for (int k = 0; k < 5; ++k) {
+        const auto t0 = Clock::now();
+        f(k);
+        t.push_back(since(t0));
+      }
+      std::sort(t.begin(), t.end());
+      return t[2];
+    };
+    const double brute = median_of_5([&](int) { acus::render::cut_section(snapshots.front(), plane, section); });
+    t0 = Clock::now();
+    acus::render::SectionIndex index(snapshots.front());
+    const double build = since(t0);
+    const double indexed = median_of_5([&](int k) { index.cut(snapshots[static_cast<size_t>(k) % snapshots.size()], plane, section); });
+    acus::render::SectionCache cache;
+    cache.cut(snapshots.front(), plane);
+    const double hit = median_of_5([&](int) { cache.cut(snapshots.front(), plane); });
+    std::printf("section x = 0: %zu polygons; brute force %.1f ms, index build %.0f ms, indexed cut "
+                "%.1f ms (%zu of %zu tets examined), cache hit %.2f ms\n",
+                section.polygons.size(), 1e3 * brute, 1e3 * build, 1e3 * indexed,
+                index.last_candidates(), topology->tets.size(), 1e3 * hit);
+  }
   std::string error;
   if (!png.empty()) {
     t0 = Clock::now();
