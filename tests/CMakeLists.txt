@@ -39,10 +39,12 @@ acus_test(imaging_tests  # issue 8: simulated CT, export, segmentation and regis
           app/ct_imaging_test.cpp
   LIBS acus_app_core acus::gdcm)
 add_dependencies(imaging_tests acus)
-acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp LIBS acus_render)
+acus_test(render_tests SOURCES render/section_test.cpp render/colormap_test.cpp render/huge_mesh_test.cpp
+          LIBS acus_render)
 acus_test(app_tests
   SOURCES app/scenario_test.cpp app/cli_test.cpp app/screenshot_test.cpp app/sim_runner_test.cpp
           app/teleop_cli_test.cpp app/ui_test.cpp app/session_test.cpp app/frame_test.cpp
+          app/huge_mesh_screenshot_test.cpp
           app/experiment_test.cpp app/force_events_experiment_test.cpp
           app/score_test.cpp app/recording_test.cpp app/teleop_session_test.cpp
           app/dorileo_experiment_test.cpp
