@@ -114,6 +114,7 @@ bool Simulation::advance_tissue(double h) {
     const double hs = h / substeps;
     bool ok = true;
     report_.cg_iterations = 0;
+    report_.tissue_solves = 0;
     report_.factorised = false;
     for (int k = 0; k < substeps && ok; ++k) {
       // boundary conditions: prescribed nodes move to their place at the end of the sub-step
@@ -122,6 +123,8 @@ bool Simulation::advance_tissue(double h) {
                                       ? tissue_->static_solve(state_)
                                       : tissue_->dynamic_step(state_, hs);
       report_.cg_iterations += r.cg_iterations;
+      report_.tissue_solves += r.factor_solves;
+      report_.guess_residual = r.guess_residual;
       report_.factorised |= r.factorised;
       report_.residual = r.residual;
       stage_add("assemble", r.assemble_seconds);

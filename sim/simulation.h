@@ -33,6 +33,8 @@ struct StepReport {
   int bad_element = -1;      // the element that failed, if any
   std::string problem;       // why it failed (names the step and element)
   int cg_iterations = 0;     // PCG iterations of the tissue solve
+  int tissue_solves = 0;     // the tissue solve's forward + backward solves with its factor
+  double guess_residual = -1.0;  // relative residual of the tissue PCG's starting point
   bool factorised = false;   // a factorisation happened on the step's thread
   double residual = 0.0;     // relative residual of the tissue solve
   int constraint_rows = 0;           // needle–tissue constraint rows

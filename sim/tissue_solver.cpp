@@ -825,6 +825,7 @@ struct TissueSolver::Impl {
   Eigen::VectorXd free_mt;                // per free DOF: the mass term of A
   int guess_skip = 0, guess_backoff = 1;  // steps without trying the guess after it failed
   bool direct_single = false;            // the next direct answer from the float factor copy
+  long factor_solves = 0;                // factor solves on the step's thread (report)
 
   // rotation correction of the stale factor (see compute_warp)
   bool warp = false, warp_done = false;
@@ -1429,6 +1430,7 @@ struct TissueSolver::Impl {
   // single-precision copy when it has one and `single` (the PCG iterations: the stale factor's
   // own error is orders above float's), in double otherwise (its direct answer)
   void factor_solve(const Eigen::VectorXd& in, Eigen::VectorXd& out, bool single) {
+    ++factor_solves;
     if (single && factor->single_ready) {
       out.resize(in.size());
       factor->single.solve(in.data(), out.data());
@@ -1692,6 +1694,7 @@ struct TissueSolver::Impl {
     const auto t1 = Clock::now();
     if (rep.factorised) {
       x = factor->solve(b);
+      ++factor_solves;
       rep.residual = relative_residual(b, x);
       rep.solve_seconds += since(t1);
       return finish(x, key, rep);
@@ -1700,12 +1703,15 @@ struct TissueSolver::Impl {
     bool from_guess = false;
     const int it = pcg(b, x, key, &rep.residual, &first, &from_guess, &reduction);
     rep.cg_iterations += it;
+    rep.guess_residual = first;
+    rep.from_guess = from_guess;
     // the stale factor was not good enough: refactorise now rather than return a poor answer
     if (rep.residual > std::max(kCgFallbackResidual, settings.cg_tolerance)) {
       rep.solve_seconds += since(t1);
       if (!factorise_now(rep, key)) return false;
       const auto t2 = Clock::now();
       x = factor->solve(b);
+      ++factor_solves;
       rep.residual = relative_residual(b, x);
       rep.solve_seconds += since(t2);
       return finish(x, key, rep);
@@ -1847,7 +1853,10 @@ TissueSolveReport TissueSolver::dynamic_step(State& s, double h) {
     }
   }
   rep.assemble_seconds = since(t0);
-  if (!m.solve(c, m.rhs, m.sol, rep, false, h)) return rep;
+  const long solves0 = m.factor_solves;
+  const bool solved = m.solve(c, m.rhs, m.sol, rep, false, h);
+  rep.factor_solves = static_cast<int>(m.factor_solves - solves0);
+  if (!solved) return rep;
   for (int node = 0; node < m.n_nodes; ++node) {
     for (int k = 0; k < 3; ++k) {
       const int i = m.dof[3 * node + k];

@@ -20,6 +20,11 @@ struct TissueSolveReport {
   int bad_element = -1;                // inverted or non-finite element, -1 if none
   bool factorised = false;             // a factorisation happened on the step's thread
   int cg_iterations = 0;               // PCG iterations (0 for a direct solve)
+  int factor_solves = 0;               // forward + backward solves with a factor (direct
+                                       // answers, PCG preconditionings), CC columns excluded
+  double guess_residual = -1.0;        // relative residual of the PCG's starting point
+                                       // (history guess or direct answer), -1 if no PCG
+  bool from_guess = false;             // the PCG started from the history guess
   int newton_iterations = 0;           // static solve iterations
   double residual = 0.0;               // final relative residual
   double assemble_seconds = 0.0;       // co-rotation + in-place assembly [s]

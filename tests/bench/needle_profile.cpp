@@ -67,7 +67,7 @@ int main(int argc, char** argv) {
   session->run_until(warmup);
   const acus::sim::Simulation& sim = session->simulation();
   std::map<std::string, std::vector<double>> stage;
-  std::vector<double> total, cg, rows, columns;
+  std::vector<double> total, cg, rows, columns, solves, guess;
   if (callgrind) {
     CALLGRIND_START_INSTRUMENTATION;
     CALLGRIND_TOGGLE_COLLECT;
@@ -80,6 +80,8 @@ int main(int argc, char** argv) {
     const int c = sim.last_report().cg_iterations;
     const int cols = sim.interaction() ? sim.interaction()->report().tissue_columns : 0;
     cg.push_back(c);
+    solves.push_back(sim.last_report().tissue_solves);
+    if (sim.last_report().guess_residual >= 0.0) guess.push_back(sim.last_report().guess_residual);
     rows.push_back(s.constraint_rows);
     columns.push_back(cols);
     if (trace) {
@@ -89,10 +91,12 @@ int main(int argc, char** argv) {
         }
         return 0.0;
       };
-      std::printf("step %4d t %.2f: %7.3f ms  FM %6.3f (solve %6.3f, %d PCG%s, res %.1e)  CC %6.3f "
-                  "(%d new)  SC %5.3f  corr %5.3f  rows %d\n",
+      std::printf("step %4d t %.2f: %7.3f ms  FM %6.3f (solve %6.3f, %d PCG, %d solves%s, "
+                  "start %.1e, res %.1e)  CC %6.3f (%d new)  SC %5.3f  corr %5.3f  rows %d\n",
                   i, s.time, 1e3 * s.step_seconds, get("FM"), get("solve"), c,
-                  sim.last_report().factorised ? ", factorised" : "", s.tissue_residual, get("CC"),
+                  sim.last_report().tissue_solves,
+                  sim.last_report().factorised ? ", factorised" : "",
+                  sim.last_report().guess_residual, s.tissue_residual, get("CC"),
                   cols, get("SC"), get("correction"), s.constraint_rows);
     }
   }
@@ -111,6 +115,8 @@ int main(int argc, char** argv) {
   for (const auto& [name, v] : stage) row(name, v, 1e3);
   row("step", total, 1e3);
   row("PCG iterations", cg, 1.0);
+  row("tissue solves", solves, 1.0);
+  if (!guess.empty()) row("PCG start residual", guess, 1.0);
   row("constraint rows", rows, 1.0);
   row("new tissue columns", columns, 1.0);
   return sim.paused() ? 1 : 0;
