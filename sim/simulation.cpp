@@ -125,6 +125,7 @@ bool Simulation::advance_tissue(double h) {
       report_.cg_iterations += r.cg_iterations;
       report_.tissue_solves += r.factor_solves;
       report_.guess_residual = r.guess_residual;
+      report_.from_guess = r.from_guess;
       report_.factorised |= r.factorised;
       report_.residual = r.residual;
       stage_add("assemble", r.assemble_seconds);

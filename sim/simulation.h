@@ -35,6 +35,7 @@ struct StepReport {
   int cg_iterations = 0;     // PCG iterations of the tissue solve
   int tissue_solves = 0;     // the tissue solve's forward + backward solves with its factor
   double guess_residual = -1.0;  // relative residual of the tissue PCG's starting point
+  bool from_guess = false;   // the tissue PCG started from its history guess
   bool factorised = false;   // a factorisation happened on the step's thread
   double residual = 0.0;     // relative residual of the tissue solve
   int constraint_rows = 0;           // needle–tissue constraint rows

@@ -273,7 +273,18 @@ TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
       // every answer meets the PCG tolerance, also the steps that take the history guess
       // (the combination of the last solutions) without any iteration
       if (pol == RefactorPolicy::Async) {
-        EXPECT_LE(sim.last_report().residual, p.solver.tissue.cg_tolerance) << "step " << k;
+        const StepReport& r = sim.last_report();
+        EXPECT_LE(r.residual, p.solver.tissue.cg_tolerance) << "step " << k;
+        // the count of factor solves: one per PCG iteration (its preconditioning; the last
+        // iteration stops before preconditioning again), plus the stale factor's direct answer
+        // when the PCG did not start from the history guess; the PCG only iterates from a
+        // start that missed the tolerance
+        if (!r.factorised) {
+          EXPECT_EQ(r.tissue_solves, r.cg_iterations + (r.from_guess ? 0 : 1)) << "step " << k;
+          if (r.cg_iterations > 0) {
+            EXPECT_GT(r.guess_residual, p.solver.tissue.cg_tolerance) << "step " << k;
+          }
+        }
       }
       *cg += sim.last_report().cg_iterations;
     }
