@@ -471,9 +471,11 @@ void read_header(const Reader& t, Scenario& s) {
   t.get_string("description", s.description, false);
 }
 
-void read_simulation(const Reader& t, sim::SolverParams& solver) {
+void read_simulation(const Reader& t, sim::SolverParams& solver, int& max_nodes) {
   t.allow_only({"time_step_ms", "mode", "gravity_m_s2", "start_at_equilibrium", "max_halvings",
-                "refactor", "refactor_interval", "cg_max_iterations", "cg_tolerance"});
+                "refactor", "refactor_interval", "cg_max_iterations", "cg_tolerance",
+                "max_nodes"});
+  t.get_integer("max_nodes", max_nodes, Range::at_least(1).at_most(kMaxPhantomNodes));
   t.get_number("time_step_ms", solver.time_step, units::kMs, Range::above(0).at_most(100));
   std::size_t mode = 0;
   if (t.get_choice("mode", mode, {"static", "dynamic"})) {
@@ -1248,7 +1250,7 @@ void read_scenario(const Reader& root, Scenario& s) {
       {"scenario", "simulation", "phantom", "needle", "interaction", "procedure", "targets", "probes",
        "devices", "teleop", "bench", "dorileo", "moreira", "assistant"});
   if (const auto t = root.table("scenario", Need::Required)) read_header(*t, s);
-  if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver);
+  if (const auto t = root.table("simulation")) read_simulation(*t, s.model.solver, s.max_fe_nodes);
   if (const auto t = root.table("phantom", Need::Required)) read_phantom(*t, s);
   const std::optional<Reader> needle = root.table("needle");
   if (needle) read_needle(*needle, s.model.needle, s.model.interaction);

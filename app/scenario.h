@@ -110,6 +110,8 @@ struct AssistantSettings {
 /// A whole scenario.
 struct Scenario {
   std::string path;                 // the file it came from
+  int max_fe_nodes = 50000;         // [simulation] max_nodes: a session refuses a larger mesh
+                                    // (its FE set-up would take minutes; build_scenario_model)
   std::string name;                 // scenario.name
   std::string description;          // scenario.description
   sim::ModelParams model;           // phantom, layers, needle, solver, boundary

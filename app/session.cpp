@@ -54,6 +54,23 @@ std::optional<sim::Model> build_scenario_model(const Scenario& scenario,
     }
     return std::nullopt;
   }
+  // issue 5, a huge mesh: the FE set-up grows much faster than the mesh (on the 2-core
+  // machine of README "Performance", acus bench to its first step: 25k nodes 20 s and
+  // 1.1 GB, 50k nodes 72 s and 2.6 GB, 100k nodes 10.5 min and 7.3 GB), so a session refuses
+  // a mesh above the cap rather than leave the window unopened for minutes; the renderer
+  // copes with larger ones (decimation)
+  const int nodes = static_cast<int>(build.model->mesh.nodes.cols());
+  if (nodes > scenario.max_fe_nodes) {
+    if (error) {
+      *error = scenario.path + ": phantom: the mesh has " + std::to_string(nodes) +
+               " nodes, more than simulation.max_nodes = " + std::to_string(scenario.max_fe_nodes) +
+               " (the FE set-up takes about a minute at 50k nodes and 10 minutes and 7 GB at "
+               "100k on a 2-core desktop, and its steps run far below real time); coarsen the "
+               "mesh, or raise "
+               "simulation.max_nodes";
+    }
+    return std::nullopt;
+  }
   if (warnings) *warnings = build.warnings;
   return std::move(build.model);
 }

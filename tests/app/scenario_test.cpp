@@ -491,6 +491,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "position_noise_mm (both set the tip noise: per coordinate, or as the 3-D RMS)"},
         BadCase{"EmDropoutAboveOne", kBase + "[devices.em_tracker]\ndropout_probability = 1.5\n",
                 "x.toml:10: devices.em_tracker.dropout_probability must be >= 0 and <= 1, got 1.5"},
+        BadCase{"MaxNodesZero", kBase + "[simulation]\nmax_nodes = 0\n",
+                "x.toml:10: simulation.max_nodes must be >= 1 and <= 2000000, got 0"},
         BadCase{"IgtlTipNameTooLong",
                 kBase + "[devices.em_tracker]\nigtl_tip = \"AVeryLongNeedleTipToTracker\"\n",
                 "x.toml:10: devices.em_tracker.igtl_tip must be an OpenIGTLink device name: at most "

@@ -38,6 +38,40 @@ insertion_depth_mm = 15
   return s;
 }
 
+// issue 5, a huge mesh: a session refuses a mesh above [simulation] max_nodes before its FE
+// set-up (the 20 mm cube at 5 mm has 5 x 5 x 5 = 125 nodes)
+TEST(Session, RefusesAMeshAboveMaxNodesNamingTheCountAndTheKey) {
+  const std::string text = R"([scenario]
+name = "session"
+[simulation]
+max_nodes = MAX
+[phantom]
+size_mm = [20, 20, 20]
+[phantom.generator]
+element_size_mm = 5
+refined_size_mm = 5
+depth_size_mm = 5
+[[phantom.layers]]
+name = "gel"
+thickness_mm = 20
+young_modulus_kpa = 25
+)";
+  auto with = [&](const char* max) {
+    std::string t = text;
+    t.replace(t.find("MAX"), 3, max);
+    const ScenarioLoad load = parse_scenario(t, "big.toml");
+    EXPECT_TRUE(load.ok()) << load.error;
+    return *load.scenario;
+  };
+  std::string error;
+  EXPECT_FALSE(Session::create(with("124"), &error));
+  EXPECT_EQ(error.rfind("big.toml: phantom: the mesh has 125 nodes, more than simulation.max_nodes "
+                        "= 124 (", 0), 0u) << error;
+  EXPECT_NE(error.find("raise simulation.max_nodes"), std::string::npos) << error;
+  error.clear();
+  EXPECT_TRUE(Session::create(with("125"), &error)) << error;
+}
+
 TEST(Session, ManualJogMovesAndTurnsTheBaseFromTheNextStep) {
   auto s = small_session();
   ASSERT_TRUE(s);
