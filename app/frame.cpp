@@ -170,7 +170,7 @@ ControlRequests build_frame(const UiFrame& f, ViewState& v, std::vector<render::
   for (auto& arrow : suggestion_arrows(*f.scenario, *f.status, *f.snapshot)) paths.push_back(std::move(arrow));
   draw_marker_labels(markers, v.camera);
   draw_colorbar(layout, v.options);
-  draw_path_legend(layout);
+  draw_path_legend(layout, f.status->teleop.master_command.has_value());
   ImGui::Render();
   return r;
 }

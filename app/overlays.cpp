@@ -73,6 +73,17 @@ std::vector<render::PathOverlay> session_paths(const Scenario& sc, const Session
     predicted.dash = 0.001f;
     paths.push_back(predicted);
   }
+  if (status.teleop.master_command) {
+    const Pose& b = *status.teleop.master_command;
+    render::PathOverlay master;
+    master.points = {b.translation().cast<float>(),
+                     (b.translation() + b.linear().col(2) * sc.model.needle.length).cast<float>()};
+    master.color = kMasterColor;
+    master.radius = 0.0002f;
+    master.min_pixels = 2.0f;
+    master.dash = 0.0015f;
+    paths.push_back(master);
+  }
   if (status.tip_trail.size() >= 2) {
     render::PathOverlay trail;
     for (const auto& q : status.tip_trail) trail.points.push_back(q.cast<float>());

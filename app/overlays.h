@@ -17,6 +17,8 @@ inline const Eigen::Vector3f kPredictedColor{0.78f, 0.50f, 1.00f};  // finely da
 inline const Eigen::Vector3f kTrailColor{1.00f, 0.55f, 0.15f};      // solid
 inline const Eigen::Vector3f kSuggestionColor{0.35f, 1.00f, 0.45f};  // arrows
 inline const Eigen::Vector3f kObstacleColor{0.30f, 0.50f, 1.00f};    // planning obstacles
+inline const Eigen::Vector3f kMasterColor{0.92f, 0.92f, 0.92f};      // dashed: the master's
+                                                                     // command (teleoperation)
 
 /// The fiducials as markers: E, every target (named as in the scenario), the tip history N1..Nk
 /// (status.tip_history), the current tip N and the needle base B.
@@ -30,7 +32,9 @@ std::vector<render::Marker> obstacle_markers(const SessionStatus& status);
 /// The overlays as paths: the planned path (the assistant's plan when it has one, else from the
 /// entry point to the first target, or along the procedure's direction to its depth; dashed),
 /// the assistant's predicted
-/// tip path (when it has one) and the tip trail.
+/// tip path (when it has one) and the tip trail; under teleoperation while engaged, the needle
+/// as the master's newest reading will hold it (TeleopView::master_command: straight from that
+/// base along its axis for the needle's length), ahead of the link's latency and the robot.
 std::vector<render::PathOverlay> session_paths(const Scenario& scenario,
                                                const SessionStatus& status);
 

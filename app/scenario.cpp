@@ -1079,8 +1079,10 @@ void read_teleop(const Reader& t, TeleopParams& tp) {
   t.allow_only({"operator", "robot", "device_rate_hz", "motion_scale", "rotation_scale",
                 "force_scale", "force_limit_n", "reaction_delay_ms", "max_speed_mm_s",
                 "tremor_amplitude_mm", "seed", "waypoints", "guide_range_mm", "guide_speed_mm_s",
-                "guide_acceleration_mm_s2"});
+                "guide_acceleration_mm_s2", "link_latency_ms", "link_jitter_ms"});
   tp.enabled = true;
+  t.get_number("link_latency_ms", tp.link.latency, units::kMs, Range::at_least(0).at_most(200));
+  t.get_number("link_jitter_ms", tp.link.jitter, units::kMs, Range::at_least(0).at_most(50));
   std::size_t choice = 0;
   if (t.get_choice("operator", choice, {"scripted", "virtual"})) {
     tp.operator_kind = choice == 0 ? "scripted" : "virtual";

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "devices/ct_scanner.h"
+#include "devices/datagram_transport.h"
 #include "devices/em_tracker.h"
 #include "devices/force_sensor.h"
 #include "devices/haptic_master.h"
@@ -48,6 +49,8 @@ struct TeleopParams {
   devices::ScriptedOperatorParams op;      // delay, speed, tremor; path from [[teleop.waypoints]]
   bool path_from_procedure = true;         // no waypoints: the path is derived from [procedure]
   devices::NeedleDriverParams needle_driver;  // joints of robot = "needle-driver" (guide_* keys)
+  devices::LinkImpairment link;            // link_latency_ms, link_jitter_ms: the master-slave
+                                           // link's one-way delay in each direction
 };
 
 /// [dorileo]: seed 001's steering protocol (app/experiments/dorileo_steering.cpp). The method's

@@ -146,10 +146,26 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
   auto [a, b] = devices::make_memory_pair();
   rig->master_end_ = std::make_unique<devices::MemoryTransport>(std::move(a));
   rig->slave_end_ = std::make_unique<devices::MemoryTransport>(std::move(b));
+  devices::DatagramTransport* master_link = rig->master_end_.get();
+  devices::DatagramTransport* slave_link = rig->slave_end_.get();
+  // [teleop] link_latency_ms / link_jitter_ms: each direction delayed (a remote console); the
+  // watchdogs and the packets' age limit grow by the link's worst delay, so a steady link
+  // stays engaged and a silent one still disengages 30 ms later than it would be due
+  const double delay = tp.link.latency + tp.link.jitter;
+  if (delay > 0.0) {
+    devices::LinkImpairment to_slave = tp.link, to_master = tp.link;
+    to_slave.seed = static_cast<uint64_t>(tp.op.seed) * 2 + 1;
+    to_master.seed = static_cast<uint64_t>(tp.op.seed) * 2 + 2;
+    rig->master_delay_ = std::make_unique<devices::ImpairedTransport>(*rig->master_end_, to_slave);
+    rig->slave_delay_ = std::make_unique<devices::ImpairedTransport>(*rig->slave_end_, to_master);
+    master_link = rig->master_delay_.get();
+    slave_link = rig->slave_delay_.get();
+  }
   devices::TeleopMasterParams mp;
   mp.force_scale = tp.force_scale;
-  rig->teleop_master_ =
-      std::make_unique<devices::TeleopMaster>(mp, *rig->master_, *rig->master_end_);
+  mp.watchdog += delay;
+  mp.gate.max_age += delay;
+  rig->teleop_master_ = std::make_unique<devices::TeleopMaster>(mp, *rig->master_, *master_link);
   devices::NeedleForceSourceParams fp;
   fp.world_from_robot = rig->world_from_robot_;
   rig->force_source_ = std::make_unique<devices::NeedleForceSource>(rig->mailbox_, fp);
@@ -157,9 +173,11 @@ std::unique_ptr<TeleopRig> TeleopRig::create(const Scenario& scenario,
   sp.period = rig->period_;
   sp.motion_scale = tp.motion_scale;
   sp.rotation_scale = tp.rotation_scale;
+  sp.watchdog += delay;
+  sp.gate.max_age += delay;
   TeleopRig* self = rig.get();
   rig->teleop_slave_ = std::make_unique<devices::TeleopSlave>(
-      sp, *rig->robot_, *rig->slave_end_, [self](const Pose& tool) {
+      sp, *rig->robot_, *slave_link, [self](const Pose& tool) {
         self->last_environment_force_ = self->force_source_->force(tool);
         return self->last_environment_force_;
       });
@@ -299,6 +317,16 @@ void TeleopRig::tick(int64_t n, double now, const sim::Snapshot& world, Recordin
   const devices::TeleopMasterStatus& ms = teleop_master_->status();
   const devices::TeleopSlaveStatus& ss = teleop_slave_->status();
   v.state = teleop_slave_->state();
+  // the master's motion ahead of the link and the robot (issue 7): where its newest reading
+  // will put the needle base once it arrives and the robot gets there
+  if (v.state == devices::SafetyState::kEngaged && drive() == RobotDrive::Teleop) {
+    const Pose& hand = ms.last_sample.pose;
+    v.master_command =
+        world_from_robot_ * teleop_slave_->map_master(hand.translation(),
+                                                      Eigen::Quaterniond(hand.linear()));
+  } else {
+    v.master_command.reset();
+  }
   v.pedal = ms.last_sample.buttons.pedal;
   v.master_position = ms.last_sample.pose.translation();
   v.master_force = ms.force;

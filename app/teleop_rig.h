@@ -52,6 +52,9 @@ struct TeleopView {
   std::string robot;                   // "needle-driver" or "raven"
   devices::SafetyState state = devices::SafetyState::kInit;
   bool pedal = false;                  // the master's pedal in the last tick
+  std::optional<Pose> master_command;  // while engaged: the needle base (world) the master's
+                                       // newest reading maps to, ahead of the link's latency
+                                       // and the robot's lag (TeleopSlave::map_master)
   Eigen::Vector3d master_position = Eigen::Vector3d::Zero();  // handle, master frame [m]
   Eigen::Vector3d master_force = Eigen::Vector3d::Zero();     // rendered on the handle [N]
   Eigen::Vector3d environment_force = Eigen::Vector3d::Zero();  // on the tool, robot frame [N]
@@ -163,6 +166,7 @@ class TeleopRig {
   devices::VirtualMaster* virtual_ = nullptr;
   std::unique_ptr<devices::SlaveRobot> robot_;
   std::unique_ptr<devices::MemoryTransport> master_end_, slave_end_;
+  std::unique_ptr<devices::ImpairedTransport> master_delay_, slave_delay_;  // link latency
   std::unique_ptr<devices::TeleopMaster> teleop_master_;
   std::unique_ptr<devices::TeleopSlave> teleop_slave_;
   devices::HapticMailbox mailbox_;

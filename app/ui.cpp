@@ -982,7 +982,7 @@ void draw_colorbar(const UiLayout& l, const render::DrawOptions& options) {
   draw->AddText(ImVec2(a.x - 4.0f, a.y - 22.0f), text, "VM kPa");
 }
 
-void draw_path_legend(const UiLayout& l) {
+void draw_path_legend(const UiLayout& l, bool master) {
   ImDrawList* draw = ImGui::GetBackgroundDrawList();
   const struct {
     const char* name;
@@ -991,8 +991,9 @@ void draw_path_legend(const UiLayout& l) {
   } items[] = {{"planned", kPlannedColor, true},
                {"predicted", kPredictedColor, true},
                {"tip trail", kTrailColor, false},
-               {"suggestion", kSuggestionColor, false}};
-  constexpr int kItems = 4;
+               {"suggestion", kSuggestionColor, false},
+               {"master", kMasterColor, true}};
+  const int kItems = master ? 5 : 4;  // the master's command only under teleoperation
   const float line = ImGui::GetTextLineHeightWithSpacing();
   const ImVec2 at(l.view_min.x + 8.0f, l.view_max.y - kItems * line - 8.0f);
   draw->AddRectFilled(ImVec2(at.x - 4.0f, at.y - 4.0f), ImVec2(at.x + 110.0f, at.y + kItems * line + 2.0f),

@@ -193,7 +193,7 @@ void draw_colorbar(const UiLayout& layout, const render::DrawOptions& options);
 
 /// Draws the legend of the path overlays (planned, predicted, tip trail) at the bottom left of
 /// the free 3D area.
-void draw_path_legend(const UiLayout& layout);
+void draw_path_legend(const UiLayout& layout, bool master = false);
 
 /// The pixel rectangle [min, max) of the colour bar's gradient for a layout (for tests).
 void colorbar_rect(const UiLayout& layout, ImVec2* min, ImVec2* max);

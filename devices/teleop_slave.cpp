@@ -43,12 +43,14 @@ void TeleopSlave::receive(double now) {
   }
 }
 
-Pose TeleopSlave::mapped_target() const {
+Pose TeleopSlave::mapped_target() const { return map_master(status_.master_position, master_q_); }
+
+Pose TeleopSlave::map_master(const Eigen::Vector3d& position, const Eigen::Quaterniond& q) const {
   const Eigen::Matrix3d& R = p_.master_to_slave;
   Pose t = Pose::Identity();
   t.translation() = status_.tool_index.translation() +
-                    p_.motion_scale * (R * (status_.master_position - status_.master_index));
-  const Eigen::Matrix3d dm = (master_q_ * master_index_q_.conjugate()).toRotationMatrix();
+                    p_.motion_scale * (R * (position - status_.master_index));
+  const Eigen::Matrix3d dm = (q * master_index_q_.conjugate()).toRotationMatrix();
   Eigen::AngleAxisd ds(R * dm * R.transpose());
   ds.angle() *= p_.rotation_scale;
   t.linear() = ds.toRotationMatrix() * status_.tool_index.linear();

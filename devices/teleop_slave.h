@@ -74,6 +74,10 @@ class TeleopSlave {
   const TeleopSlaveStatus& status() const { return status_; }
   const LinkStats& link_stats() const { return rx_.stats(); }
   const SlaveRobot& robot() const { return robot_; }
+  /// The tool target a master pose (position [m], orientation) maps to with the current
+  /// engagement's indices: what the slave will command when that reading arrives (a preview of
+  /// the master's motion ahead of the link's latency; meaningful while Engaged).
+  Pose map_master(const Eigen::Vector3d& position, const Eigen::Quaterniond& q) const;
 
  private:
   void receive(double now);

@@ -14,6 +14,7 @@
 #include "app/recording.h"
 #include "app/replay_commands.h"
 #include "app/scenario.h"
+#include "app/overlays.h"
 #include "app/session.h"
 #include "app/sim_runner.h"
 #include "guidance/assistant.h"
@@ -336,6 +337,50 @@ TEST(TeleopRig, SidewaysMasterMotionMovesTheNeedleDriversGuide) {
   EXPECT_NEAR(d.dot(start.linear().col(0)), v.joints[2], 1e-9);
   EXPECT_NEAR(d.dot(start.linear().col(1)), 0.0, 1e-12);
   EXPECT_NEAR((b.linear().col(2) - start.linear().col(2)).norm(), 0.0, 1e-12);
+}
+
+// issue 7: under teleoperation the overlays follow the master's motion. With a 40 ms link the
+// master's command (TeleopView::master_command) leads the needle base along the insertion by
+// the tool's speed times the latency plus the robot's lag; without latency by the lag only
+double master_lead_mid_stroke(const std::string& link) {
+  std::string text = kScenario;
+  text.replace(text.find("reaction_delay_ms = 100"), 23, "reaction_delay_ms = 100\n" + link);
+  const ScenarioLoad load = parse_scenario(text, "lead.toml");
+  EXPECT_TRUE(load.ok()) << load.error;
+  std::string error;
+  auto s = Session::create(*load.scenario, &error);
+  EXPECT_TRUE(s) << error;
+  if (!s) return 0.0;
+  for (int i = 0; i < 80; ++i) s->step();  // 0.8 s: mid-stroke (0.3-1.5 s with the delay)
+  const TeleopView& v = s->status().teleop;
+  EXPECT_EQ(v.state, devices::SafetyState::kEngaged) << v.fault;
+  EXPECT_EQ(v.watchdog_trips, 0u);
+  if (!v.master_command) {
+    ADD_FAILURE() << "no master command while engaged";
+    return 0.0;
+  }
+  const Pose& base = s->snapshot().needle_base;
+  const Eigen::Vector3d axis = base.linear().col(2);
+  // the overlay: the needle from the commanded base along its axis
+  bool drawn = false;
+  for (const render::PathOverlay& p : session_paths(s->scenario(), s->status())) {
+    if (p.color != kMasterColor) continue;
+    drawn = (p.points.front() - v.master_command->translation().cast<float>()).norm() < 1e-6f;
+  }
+  EXPECT_TRUE(drawn);
+  return (v.master_command->translation() - base.translation()).dot(axis);
+}
+
+TEST(TeleopRig, TheMastersCommandLeadsTheNeedleByTheLinkLatency) {
+  // the master's handle moves 36 mm in 1.2 s: 15 mm/s at the tool (scale 0.5)
+  const double speed = 0.015;
+  const double none = master_lead_mid_stroke("");
+  const double lag = master_lead_mid_stroke("link_latency_ms = 40");
+  EXPECT_GT(none, 0.0);
+  // without latency: the robot's lag (5 ms motor lag) and the snapshot's base, which is the
+  // robot's pose when the step began (10 ms steps): 18 ms measured
+  EXPECT_LT(none, speed * 0.025);
+  EXPECT_NEAR(lag - none, speed * 0.040, 0.25 * speed * 0.040);
 }
 
 TEST(TeleopRig, DerivedPathClutchesWhenTheStrokeIsLongerThanTheMaster) {
