@@ -106,11 +106,17 @@ IgtlFrame IgtlPublisher::frame(const Scenario& scenario, const sim::Snapshot& sn
   return f;
 }
 
+namespace {
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+}  // namespace
+
 std::string apply_igtl(Session& session, const IgtlIncoming& in, std::set<std::string>* ignored) {
   if (in.kind != IgtlIncoming::Kind::Transform) return {};
-  std::string name = in.device;
-  std::transform(name.begin(), name.end(), name.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const std::string name = lower(in.device);
   if (name == "target") {
     const Eigen::Vector3d ras = in.matrix.block<3, 1>(0, 3);
     const Eigen::Vector3d w = point_from_ras(session.scenario(), ras);
@@ -122,10 +128,8 @@ std::string apply_igtl(Session& session, const IgtlIncoming& in, std::set<std::s
                   units::to_mm(w.z()));
     return text;
   }
-  std::string tip = session.scenario().igtl_tip_device;
-  std::transform(tip.begin(), tip.end(), tip.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  if (!tip.empty() && name == tip) {
+  const std::string& tip_name = session.scenario().igtl_tip_device;
+  if (!tip_name.empty() && name == lower(tip_name)) {
     // the tool's z axis is the needle's (as NeedleTip is sent); D R D back to the world
     const Eigen::Vector3d ras = in.matrix.block<3, 1>(0, 3);
     const Eigen::Vector3d z_ras = in.matrix.block<3, 1>(0, 2);
@@ -147,7 +151,6 @@ std::string apply_igtl(Session& session, const IgtlIncoming& in, std::set<std::s
     return {};
   }
   if (ignored->size() < 64 && ignored->insert(in.device).second) {
-    const std::string& tip_name = session.scenario().igtl_tip_device;
     const std::string accepted =
         tip_name.empty() ? "only 'Target' is accepted" : "only 'Target' and '" + tip_name + "' are accepted";
     return "igtl: TRANSFORM '" + in.device + "' ignored (" + accepted + ")";

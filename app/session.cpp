@@ -66,8 +66,7 @@ std::optional<sim::Model> build_scenario_model(const Scenario& scenario,
                " nodes, more than simulation.max_nodes = " + std::to_string(scenario.max_fe_nodes) +
                " (the FE set-up takes about a minute at 50k nodes and 10 minutes and 7 GB at "
                "100k on a 2-core desktop, and its steps run far below real time); coarsen the "
-               "mesh, or raise "
-               "simulation.max_nodes";
+               "mesh, or raise simulation.max_nodes";
     }
     return std::nullopt;
   }
@@ -123,12 +122,15 @@ std::unique_ptr<Session> Session::create(const Scenario& scenario, std::string* 
 // (guidance::UsTipSource; the probe from [devices.ultrasound], or its defaults).
 void Session::make_tip_source() {
   us_tip_.reset();
-  if (status_.assistant_method != "moreira-curvature" || scenario_.moreira.tracker != "ultrasound") {
-    return;
+  if (status_.assistant_method == "moreira-curvature" && scenario_.moreira.tracker == "ultrasound") {
+    guidance::UsTipDetectionParams detection;
+    detection.needle_diameter = scenario_.model.needle.outer_diameter;
+    us_tip_ = std::make_unique<guidance::UsTipSource>(scenario_.ultrasound, detection);
   }
-  guidance::UsTipDetectionParams detection;
-  detection.needle_diameter = scenario_.model.needle.outer_diameter;
-  us_tip_ = std::make_unique<guidance::UsTipSource>(scenario_.ultrasound, detection);
+  // an external tracker, once it has sent a pose, outranks both (set_external_tip)
+  if (external_tip_source_.empty()) {
+    tip_source_ = us_tip_ ? "ultrasound (tip detection)" : DevicesView{}.tip_source;
+  }
 }
 
 bool Session::make_rig(std::string* error) {
@@ -265,10 +267,11 @@ void Session::set_target(const Eigen::Vector3d& target) {
 void Session::set_external_tip(const Eigen::Vector3d& position, const Eigen::Vector3d& direction,
                                const std::string& source) {
   if (external_tip_source_ != source) {
-    status_.log.push_back("the tip is now measured by " + std::string("OpenIGTLink '") + source +
-                          "' (the simulated EM tip no longer reaches the assistant)");
+    external_tip_source_ = source;
+    tip_source_ = "OpenIGTLink '" + source + "'";
+    status_.log.push_back("the tip is now measured by " + tip_source_ +
+                          " (the simulated EM tip no longer reaches the assistant)");
   }
-  external_tip_source_ = source;
   devices::EmSample s;
   s.time = snapshot_.time;  // taken now, between steps
   s.position = position;
@@ -651,23 +654,21 @@ void Session::publish() {
       ++dv.em_tip_missing;
     }
   }
-  if (us_tip_ && external_tip_source_.empty()) {
-    // seed 004's tip tracking: the probe's detection replaces the EM tip (its references stay)
-    em = us_tip_->sample(snapshot_, snapshot_.needle_base, sim_->model().needle.length,
-                         scenario_.procedure.direction.normalized());
-    const guidance::UsTipErrorStats& e = us_tip_->errors();
-    dv.tip_source = "ultrasound (tip detection)";
-    dv.us_frames = e.frames;
-    dv.us_found = e.found;
-    dv.us_error_mean = e.mean();
-  }
   if (!external_tip_source_.empty()) {
     // an external tracker measures the tip (set_external_tip): the simulated sensor's tip
     // sample is dropped, and the newest external pose is this update's fresh sample
     em = external_tip_;
     external_tip_.reset();
-    dv.tip_source = "OpenIGTLink '" + external_tip_source_ + "'";
+  } else if (us_tip_) {
+    // seed 004's tip tracking: the probe's detection replaces the EM tip (its references stay)
+    em = us_tip_->sample(snapshot_, snapshot_.needle_base, sim_->model().needle.length,
+                         scenario_.procedure.direction.normalized());
+    const guidance::UsTipErrorStats& e = us_tip_->errors();
+    dv.us_frames = e.frames;
+    dv.us_found = e.found;
+    dv.us_error_mean = e.mean();
   }
+  if (dv.tip_source != tip_source_) dv.tip_source = tip_source_;  // a reset clears the view
   if (em) last_tip_ = em;
   if (auto f = force_sensor_->sample(snapshot_)) last_force_ = f;
   dv.em_rate = tracker_->params().rate;

@@ -238,6 +238,9 @@ class Session {
   std::unique_ptr<guidance::UsTipSource> us_tip_;  // moreira-curvature with [moreira] tracker
                                                    // = "ultrasound": the tip from the probe
   std::string external_tip_source_;                 // set_external_tip(): "" = simulated EM
+  std::string tip_source_ = "simulated EM";         // DevicesView::tip_source, set when the
+                                                    // source changes (make_tip_source,
+                                                    // set_external_tip)
   std::optional<devices::EmSample> external_tip_;   // the newest one not yet given to the
                                                     // assistant (time: when it was taken)
   std::vector<std::string> warned_;  // assistant warnings already written to the log

@@ -13,8 +13,7 @@
 namespace acus::app {
 namespace {
 
-std::unique_ptr<Session> small_session() {
-  const ScenarioLoad load = parse_scenario(R"([scenario]
+const std::string kSmall = R"([scenario]
 name = "session"
 [phantom]
 size_mm = [20, 20, 20]
@@ -30,7 +29,10 @@ young_modulus_kpa = 25
 standoff_mm = 2
 insertion_speed_mm_s = 10
 insertion_depth_mm = 15
-)", "session.toml");
+)";
+
+std::unique_ptr<Session> small_session() {
+  const ScenarioLoad load = parse_scenario(kSmall, "session.toml");
   EXPECT_TRUE(load.ok()) << load.error;
   std::string error;
   auto s = Session::create(*load.scenario, &error);
@@ -41,25 +43,9 @@ insertion_depth_mm = 15
 // issue 5, a huge mesh: a session refuses a mesh above [simulation] max_nodes before its FE
 // set-up (the 20 mm cube at 5 mm has 5 x 5 x 5 = 125 nodes)
 TEST(Session, RefusesAMeshAboveMaxNodesNamingTheCountAndTheKey) {
-  const std::string text = R"([scenario]
-name = "session"
-[simulation]
-max_nodes = MAX
-[phantom]
-size_mm = [20, 20, 20]
-[phantom.generator]
-element_size_mm = 5
-refined_size_mm = 5
-depth_size_mm = 5
-[[phantom.layers]]
-name = "gel"
-thickness_mm = 20
-young_modulus_kpa = 25
-)";
-  auto with = [&](const char* max) {
-    std::string t = text;
-    t.replace(t.find("MAX"), 3, max);
-    const ScenarioLoad load = parse_scenario(t, "big.toml");
+  auto with = [](const char* max) {
+    const ScenarioLoad load =
+        parse_scenario(kSmall + "[simulation]\nmax_nodes = " + max + "\n", "big.toml");
     EXPECT_TRUE(load.ok()) << load.error;
     return *load.scenario;
   };
