@@ -474,7 +474,7 @@ void read_header(const Reader& t, Scenario& s) {
 void read_simulation(const Reader& t, sim::SolverParams& solver, int& max_nodes) {
   t.allow_only({"time_step_ms", "mode", "gravity_m_s2", "start_at_equilibrium", "max_halvings",
                 "refactor", "refactor_interval", "cg_max_iterations", "cg_tolerance",
-                "max_nodes"});
+                "max_nodes", "threads"});
   t.get_integer("max_nodes", max_nodes, Range::at_least(1).at_most(kMaxPhantomNodes));
   t.get_number("time_step_ms", solver.time_step, units::kMs, Range::above(0).at_most(100));
   std::size_t mode = 0;
@@ -495,6 +495,7 @@ void read_simulation(const Reader& t, sim::SolverParams& solver, int& max_nodes)
   t.get_integer("cg_max_iterations", solver.tissue.cg_max_iterations,
                 Range::at_least(1).at_most(10000));
   t.get_number("cg_tolerance", solver.tissue.cg_tolerance, 1.0, Range::above(0).below(1));
+  t.get_integer("threads", solver.tissue.threads, Range::at_least(1).at_most(2));
 }
 
 // phantom.mesh: a Gmsh or TetGen file, resolved against the scenario's folder; it must exist

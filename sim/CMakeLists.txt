@@ -6,6 +6,7 @@ add_library(acus_sim
   model.cpp
   simulation.cpp
   tet_fem.cpp
+  fork_join.cpp
   tissue_solver.cpp
   probe.cpp
   mesh_io.cpp

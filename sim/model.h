@@ -117,6 +117,8 @@ struct TissueSolverSettings {
   double cg_tolerance = 1e-4;          // PCG relative residual |r|/|b| (README: Performance)
   int newton_max_iterations = 40;      // static solve iteration cap
   double newton_tolerance = 1e-9;      // static: |residual| / |loads| to stop
+  int threads = 2;                     // cores of the step's triangular solves: 1 or 2
+                                       // (a helper thread, sim/fork_join.h)
 };
 
 /// Solver settings.

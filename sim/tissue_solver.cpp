@@ -17,6 +17,11 @@
 #include <type_traits>
 #include <vector>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include "sim/fork_join.h"
 #include "sim/tet_fem.h"
 
 #if defined(__x86_64__)
@@ -106,16 +111,21 @@ class SupernodalSolve {
       if (pi[k + 1] - pi[k] > nscol) sparent[k] = col_super[s[pi[k] + nscol]];
     }
     mark.assign(nsuper, 0);
+    all.resize(nsuper);
+    for (int k = 0; k < nsuper; ++k) all[k] = k;
+    plan_parts();
   }
 
   // Solves A X = B for the nc columns of B (n x nc, column-major) into X, each factor column
-  // applied to all of them while it is in cache. With P A Pᵀ = L Lᵀ, X = Pᵀ L⁻ᵀ (L⁻¹ P B): the forward solve
-  // L Z = P B only visits the supernodes on the elimination-tree paths from B's non-zero rows
-  // to the root, the only ones where Z is not zero (Gilbert's reach of a sparse right-hand
-  // side, what cholmod_solve2 does with a sparse Bset); the backward solve is dense. `rows`
-  // lists B's non-zero rows (any order); the other rows of B must be zero. Returns the number
-  // of supernodes the forward solve visited.
-  int solve_columns(const double* b, double* x, int nc, const std::vector<int>& rows) {
+  // applied to all of them while it is in cache. With P A Pᵀ = L Lᵀ, X = Pᵀ L⁻ᵀ (L⁻¹ P B): the
+  // forward solve L Z = P B only visits the supernodes on the elimination-tree paths from B's
+  // non-zero rows to the root, the only ones where Z is not zero (Gilbert's reach of a sparse
+  // right-hand side, what cholmod_solve2 does with a sparse Bset); the backward solve is dense.
+  // `rows` lists B's non-zero rows (any order); the other rows of B must be zero. With `fj`,
+  // the two cores share the work (see plan_parts). Returns the number of supernodes the forward
+  // solve visited.
+  int solve_columns(const double* b, double* x, int nc, const std::vector<int>& rows,
+                    ForkJoin* fj = nullptr) {
     const size_t nn = static_cast<size_t>(n);
     ycols.assign(nn * nc, 0.0);
     double* yy = ycols.data();
@@ -133,101 +143,272 @@ class SupernodalSolve {
     }
     // children before parents (a supernode's parent has a larger index)
     std::sort(reach.begin(), reach.end());
-    const int maxrows = static_cast<int>(tmp.size());
-    wcols.resize(static_cast<size_t>(maxrows) * nc);
-    double* w = wcols.data();
-    for (int k : reach) {
-      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
-      const T* lk = lx.data() + px[k];
-      const int* srows = s.data() + psi;
-      for (int c = 0; c < nc; ++c) {
-        double* wc = w + static_cast<size_t>(maxrows) * c;
-        std::copy(yy + nn * c + k1, yy + nn * c + k1 + nscol, wc);
-        std::fill(wc + nscol, wc + ld, 0.0);
-      }
-      for (int j = 0; j < nscol; ++j) {
-        const T* col = lk + static_cast<size_t>(j) * ld;
-        const double d = static_cast<double>(col[j]);
-        for (int c = 0; c < nc; ++c) {
-          double* wc = w + static_cast<size_t>(maxrows) * c;
-          const double wj = wc[j] / d;
-          wc[j] = wj;
-          if (wj != 0.0) kernels.axpy(col + j + 1, -wj, wc + j + 1, ld - j - 1);
-        }
-      }
-      for (int c = 0; c < nc; ++c) {
-        const double* wc = w + static_cast<size_t>(maxrows) * c;
-        double* yc = yy + nn * c;
-        std::copy(wc, wc + nscol, yc + k1);
-        for (int i = nscol; i < ld; ++i) yc[srows[i]] += wc[i];
-      }
-    }
-    // Lᵀ W = Z, dense, every column per factor column while it is in cache
-    for (int k = nsuper - 1; k >= 0; --k) {
-      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
-      const T* lk = lx.data() + px[k];
-      const int* srows = s.data() + psi;
-      for (int c = 0; c < nc; ++c) {
-        double* wc = w + static_cast<size_t>(maxrows) * c;
-        const double* yc = yy + nn * c;
-        std::copy(yc + k1, yc + k1 + nscol, wc);
-        for (int i = nscol; i < ld; ++i) wc[i] = yc[srows[i]];
-      }
-      for (int j = nscol - 1; j >= 0; --j) {
-        const T* col = lk + static_cast<size_t>(j) * ld;
-        const double d = static_cast<double>(col[j]);
-        for (int c = 0; c < nc; ++c) {
-          double* wc = w + static_cast<size_t>(maxrows) * c;
-          wc[j] = (wc[j] - kernels.dot(col + j + 1, wc + j + 1, ld - j - 1)) / d;
-        }
-      }
-      for (int c = 0; c < nc; ++c) {
-        const double* wc = w + static_cast<size_t>(maxrows) * c;
-        std::copy(wc, wc + nscol, yy + nn * c + k1);
-      }
-    }
+    forward(reach, yy, nc, fj);
+    backward(yy, nc, fj);
     for (int c = 0; c < nc; ++c) {
       for (int i = 0; i < n; ++i) x[nn * c + perm[i]] = yy[nn * c + i];
     }
     return static_cast<int>(reach.size());
   }
 
+  // Solves A x = b for one dense b (the PCG's preconditioner), on both cores with `fj`.
+  void solve(const double* b, double* out, ForkJoin* fj = nullptr) {
+    double* yy = y.data();
+    for (int i = 0; i < n; ++i) yy[i] = b[perm[i]];
+    forward(all, yy, 1, fj);
+    backward(yy, 1, fj);
+    for (int i = 0; i < n; ++i) out[perm[i]] = yy[i];
+  }
+
+  // whether the solves can be split between two cores (the tree has two balanced parts)
+  bool splits() const { return !part_nodes[0].empty() && !part_nodes[1].empty(); }
+
   int supernodes() const { return nsuper; }
 
-  void solve(const double* b, double* out) {
-    double* yy = y.data();
-    double* w = tmp.data();
-    for (int i = 0; i < n; ++i) yy[i] = b[perm[i]];
-    // L z = P b: per supernode, w = [its own rows | the rows below], one axpy per column
+ private:
+  // Columns per panel of the supernodal solves below: a supernode's columns (each ld long, its
+  // own rows first, then the rows below it) are taken kPanel at a time, so that one pass over
+  // the rows below a panel applies all its columns and w is read and written once per panel
+  // rather than once per column (the solves run from cache at these sizes: the float factor of
+  // bench-tissue's 10k DOF fits in L2/L3, so the loads and stores of w, not the factor's
+  // memory traffic, bounded the column-by-column loop).
+  static constexpr int kPanel = 4;
+
+  // Forward substitution L w = z over panel j0 of a supernode (lk its values, ld its rows,
+  // nscol its columns) for one vector w of ld entries: the panel's own lower triangle by
+  // columns, then w[below] -= L[below, panel] w[panel] in one pass.
+  void forward_panel(const T* lk, int ld, int nscol, int j0, double* w) const {
+    const int pw = std::min(kPanel, nscol - j0), r0 = j0 + pw, nb = ld - r0;
+    for (int j = j0; j < r0; ++j) {
+      const T* col = lk + static_cast<size_t>(j) * ld;
+      const double wj = w[j] / static_cast<double>(col[j]);
+      w[j] = wj;
+      for (int i = j + 1; i < r0; ++i) w[i] -= static_cast<double>(col[i]) * wj;
+    }
+    if (nb <= 0) return;
+    const T* c0 = lk + static_cast<size_t>(j0) * ld + r0;
+    if (pw == kPanel) {
+      // a sparse right-hand side leaves whole panels at zero (solve_columns' reach)
+      if (w[j0] != 0.0 || w[j0 + 1] != 0.0 || w[j0 + 2] != 0.0 || w[j0 + 3] != 0.0) {
+        kernels.panel_axpy(c0, ld, w + j0, w + r0, nb);
+      }
+    } else {
+      for (int q = 0; q < pw; ++q) {
+        if (w[j0 + q] != 0.0) kernels.axpy(c0 + static_cast<size_t>(q) * ld, -w[j0 + q], w + r0, nb);
+      }
+    }
+  }
+
+  // Backward substitution Lᵀ w = z over panel j0 (the panels after it done): w[panel] -=
+  // L[below, panel]ᵀ w[below] in one pass, then the panel's own upper triangle (Lᵀ) by columns.
+  void backward_panel(const T* lk, int ld, int nscol, int j0, double* w) const {
+    const int pw = std::min(kPanel, nscol - j0), r0 = j0 + pw, nb = ld - r0;
+    if (nb > 0) {
+      const T* c0 = lk + static_cast<size_t>(j0) * ld + r0;
+      if (pw == kPanel) {
+        double d[kPanel];
+        kernels.panel_dot(c0, ld, w + r0, nb, d);
+        for (int q = 0; q < kPanel; ++q) w[j0 + q] -= d[q];
+      } else {
+        for (int q = 0; q < pw; ++q) {
+          w[j0 + q] -= kernels.dot(c0 + static_cast<size_t>(q) * ld, w + r0, nb);
+        }
+      }
+    }
+    for (int j = r0 - 1; j >= j0; --j) {
+      const T* col = lk + static_cast<size_t>(j) * ld;
+      double sum = w[j];
+      for (int i = j + 1; i < r0; ++i) sum -= static_cast<double>(col[i]) * w[i];
+      w[j] = sum / static_cast<double>(col[j]);
+    }
+  }
+
+  // Forward substitution over supernode k for the nc columns of yy (n x nc, permuted rows)
+  // with w (maxrows x nc) as scratch: w = [its own rows | zero], the panels, then its own rows
+  // back into yy and the rows below added into their supernodes' rows, except that updates of
+  // the rows of the top part go to `top` (n x nc) when it is given (the parallel forward
+  // solve: each part keeps its own).
+  void forward_supernode(int k, double* yy, int nc, double* w, double* top) const {
+    const size_t nn = static_cast<size_t>(n), mr = tmp.size();
+    const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
+    const T* lk = lx.data() + px[k];
+    const int* srows = s.data() + psi;
+    for (int c = 0; c < nc; ++c) {
+      double* wc = w + mr * c;
+      std::copy(yy + nn * c + k1, yy + nn * c + k1 + nscol, wc);
+      std::fill(wc + nscol, wc + ld, 0.0);
+    }
+    for (int j0 = 0; j0 < nscol; j0 += kPanel) {
+      for (int c = 0; c < nc; ++c) forward_panel(lk, ld, nscol, j0, w + mr * c);
+    }
+    for (int c = 0; c < nc; ++c) {
+      const double* wc = w + mr * c;
+      double* yc = yy + nn * c;
+      std::copy(wc, wc + nscol, yc + k1);
+      if (top) {
+        double* tc = top + nn * c;
+        for (int i = nscol; i < ld; ++i) {
+          const int r = srows[i];
+          (part_of[col_super[r]] == kTop ? tc : yc)[r] += wc[i];
+        }
+      } else {
+        for (int i = nscol; i < ld; ++i) yc[srows[i]] += wc[i];
+      }
+    }
+  }
+
+  // Backward substitution over supernode k (its ancestors done) for the nc columns of yy.
+  void backward_supernode(int k, double* yy, int nc, double* w) const {
+    const size_t nn = static_cast<size_t>(n), mr = tmp.size();
+    const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
+    const T* lk = lx.data() + px[k];
+    const int* srows = s.data() + psi;
+    for (int c = 0; c < nc; ++c) {
+      double* wc = w + mr * c;
+      const double* yc = yy + nn * c;
+      std::copy(yc + k1, yc + k1 + nscol, wc);
+      for (int i = nscol; i < ld; ++i) wc[i] = yc[srows[i]];
+    }
+    for (int j0 = (nscol - 1) / kPanel * kPanel; j0 >= 0; j0 -= kPanel) {
+      for (int c = 0; c < nc; ++c) backward_panel(lk, ld, nscol, j0, w + mr * c);
+    }
+    for (int c = 0; c < nc; ++c) std::copy(w + mr * c, w + mr * c + nscol, yy + nn * c + k1);
+  }
+
+  void ensure_scratch(int nc) {
+    const size_t need = tmp.size() * static_cast<size_t>(nc);
+    for (auto& sc : scratch) {
+      if (sc.w.size() < need) sc.w.resize(need);
+      if (sc.top.size() < static_cast<size_t>(n) * nc) sc.top.assign(static_cast<size_t>(n) * nc, 0.0);
+    }
+  }
+
+  // L Z = Y over the supernodes of `order` (ascending). Split: the two parts' supernodes (whole
+  // subtrees, so that a part's updates fall on its own rows or on the top part's) on the two
+  // cores, each adding its updates of the top part's rows into its own buffer; then the
+  // buffers into Y, in a fixed order (the same sum whichever core ran which part), and the top
+  // part's supernodes on the caller.
+  void forward(const std::vector<int>& order, double* yy, int nc, ForkJoin* fj) {
+    ensure_scratch(nc);
+    if (!fj || !fj->parallel() || !splits()) {
+      for (int k : order) forward_supernode(k, yy, nc, scratch[0].w.data(), nullptr);
+      return;
+    }
+    for (auto& l : lists) l.clear();
+    for (int k : order) lists[part_of[k]].push_back(k);
+    const size_t nn = static_cast<size_t>(n);
+    fj->run(2, [&](int p) {
+      Scratch& sc = scratch[p];
+      for (int c = 0; c < nc; ++c) {
+        for (int r : top_rows) sc.top[nn * c + r] = 0.0;
+      }
+      for (int k : lists[p]) forward_supernode(k, yy, nc, sc.w.data(), sc.top.data());
+    });
+    for (int c = 0; c < nc; ++c) {
+      double* yc = yy + nn * c;
+      const double *t0 = scratch[0].top.data() + nn * c, *t1 = scratch[1].top.data() + nn * c;
+      for (int r : top_rows) yc[r] += t0[r] + t1[r];
+    }
+    for (int k : lists[kTop]) forward_supernode(k, yy, nc, scratch[0].w.data(), nullptr);
+  }
+
+  // Lᵀ X = Z, dense: the top part on the caller, then the two parts on the two cores (each reads
+  // only its own rows and the top part's, and writes its own).
+  void backward(double* yy, int nc, ForkJoin* fj) {
+    ensure_scratch(nc);
+    if (!fj || !fj->parallel() || !splits()) {
+      for (int k = nsuper - 1; k >= 0; --k) backward_supernode(k, yy, nc, scratch[0].w.data());
+      return;
+    }
+    for (auto it = part_nodes[kTop].rbegin(); it != part_nodes[kTop].rend(); ++it) {
+      backward_supernode(*it, yy, nc, scratch[0].w.data());
+    }
+    fj->run(2, [&](int p) {
+      const std::vector<int>& l = part_nodes[p];
+      for (auto it = l.rbegin(); it != l.rend(); ++it) backward_supernode(*it, yy, nc, scratch[p].w.data());
+    });
+  }
+
+  // The split of the supernodal elimination tree for the two cores: the top part (a few
+  // supernodes around the root, solved on one core) and two parts of whole subtrees below it
+  // of about equal work (entries of L). Starting from the roots, the subtree of most work is
+  // opened (its root moved to the top part, its children become candidates) while that lowers
+  // the estimated time top + max(part 0, part 1) of the best greedy packing of the candidates
+  // into two parts; the best split seen is kept. Nothing is split when it would not gain 20%.
+  void plan_parts() {
+    part_of.assign(nsuper, kTop);
+    for (auto& l : part_nodes) l.clear();
+    top_rows.clear();
+    std::vector<double> work(nsuper), sub(nsuper, 0.0);
+    std::vector<std::vector<int>> kids(nsuper);
+    std::vector<int> roots;
     for (int k = 0; k < nsuper; ++k) {
-      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
-      const T* lk = lx.data() + px[k];
-      const int* rows = s.data() + psi;
-      std::copy(yy + k1, yy + k1 + nscol, w);
-      std::fill(w + nscol, w + ld, 0.0);
-      for (int j = 0; j < nscol; ++j) {
-        const T* c = lk + static_cast<size_t>(j) * ld;
-        const double wj = w[j] / static_cast<double>(c[j]);
-        w[j] = wj;
-        kernels.axpy(c + j + 1, -wj, w + j + 1, ld - j - 1);
+      work[k] = static_cast<double>(super[k + 1] - super[k]) * (pi[k + 1] - pi[k]);
+      if (sparent[k] >= 0) {
+        kids[sparent[k]].push_back(k);
+      } else {
+        roots.push_back(k);
       }
-      std::copy(w, w + nscol, yy + k1);
-      for (int i = nscol; i < ld; ++i) yy[rows[i]] += w[i];
     }
-    // Lᵀ w = z: per supernode, w = [its own rows | the rows below, gathered], one dot per column
+    for (int k = 0; k < nsuper; ++k) {  // children first
+      sub[k] += work[k];
+      if (sparent[k] >= 0) sub[sparent[k]] += sub[k];
+    }
+    double total = 0.0;
+    for (int r : roots) total += sub[r];
+    std::vector<int> cand = roots, best_bin0, best_bin1;
+    std::vector<int> top, best_top;
+    double top_work = 0.0, best = total;
+    for (int step = 0; step < 256 && !cand.empty(); ++step) {
+      // greedy packing, largest first
+      std::sort(cand.begin(), cand.end(), [&](int a, int b) { return sub[a] > sub[b]; });
+      double b0 = 0.0, b1 = 0.0;
+      std::vector<int> bin0, bin1;
+      for (int k : cand) {
+        if (b0 <= b1) {
+          b0 += sub[k];
+          bin0.push_back(k);
+        } else {
+          b1 += sub[k];
+          bin1.push_back(k);
+        }
+      }
+      const double est = top_work + std::max(b0, b1);
+      if (est < best && !bin0.empty() && !bin1.empty()) {
+        best = est;
+        best_top = top;
+        best_bin0 = bin0;
+        best_bin1 = bin1;
+      }
+      // open the largest candidate
+      const int k = cand.front();
+      cand.erase(cand.begin());
+      top.push_back(k);
+      top_work += work[k];
+      if (top_work >= best) break;
+      for (int c : kids[k]) cand.push_back(c);
+    }
+    if (best > 0.8 * total) return;  // no useful split: everything stays serial
+    // label whole subtrees (children have smaller indices, so a descending pass reaches every
+    // supernode after its parent)
+    for (int r : best_bin0) part_of[r] = 0;
+    for (int r : best_bin1) part_of[r] = 1;
+    std::vector<char> is_root(nsuper, 0);
+    for (int r : best_bin0) is_root[r] = 1;
+    for (int r : best_bin1) is_root[r] = 1;
     for (int k = nsuper - 1; k >= 0; --k) {
-      const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
-      const T* lk = lx.data() + px[k];
-      const int* rows = s.data() + psi;
-      std::copy(yy + k1, yy + k1 + nscol, w);
-      for (int i = nscol; i < ld; ++i) w[i] = yy[rows[i]];
-      for (int j = nscol - 1; j >= 0; --j) {
-        const T* c = lk + static_cast<size_t>(j) * ld;
-        w[j] = (w[j] - kernels.dot(c + j + 1, w + j + 1, ld - j - 1)) / static_cast<double>(c[j]);
-      }
-      std::copy(w, w + nscol, yy + k1);
+      if (!is_root[k] && sparent[k] >= 0 && part_of[sparent[k]] != kTop) part_of[k] = part_of[sparent[k]];
     }
-    for (int i = 0; i < n; ++i) out[perm[i]] = yy[i];
+    for (int k = 0; k < nsuper; ++k) {
+      part_nodes[part_of[k]].push_back(k);
+      if (part_of[k] == kTop) {
+        for (int j = super[k]; j < super[k + 1]; ++j) top_rows.push_back(j);
+      }
+    }
+    split_work[0] = split_work[1] = 0.0;
+    for (int r : best_bin0) split_work[0] += sub[r];
+    for (int r : best_bin1) split_work[1] += sub[r];
+    split_work[kTop] = total - split_work[0] - split_work[1];
   }
 
  private:
@@ -236,7 +417,24 @@ class SupernodalSolve {
   struct Kernels {
     void (*axpy)(const T*, double, double*, int);
     double (*dot)(const T*, const double*, int);
+    // t[i] -= Σ_q c[q ld + i] a[q] and d[q] = Σ_i c[q ld + i] t[i], q < kPanel (a panel's
+    // columns, ld apart)
+    void (*panel_axpy)(const T*, int, const double*, double*, int);
+    void (*panel_dot)(const T*, int, const double*, int, double*);
   };
+
+  static void panel_axpy_scalar(const T* c, int ld, const double* a, double* t, int nb) {
+    const T *c0 = c, *c1 = c + ld, *c2 = c + 2 * static_cast<size_t>(ld),
+            *c3 = c + 3 * static_cast<size_t>(ld);
+    for (int i = 0; i < nb; ++i) {
+      t[i] -= static_cast<double>(c0[i]) * a[0] + static_cast<double>(c1[i]) * a[1] +
+              static_cast<double>(c2[i]) * a[2] + static_cast<double>(c3[i]) * a[3];
+    }
+  }
+
+  static void panel_dot_scalar(const T* c, int ld, const double* t, int nb, double* d) {
+    for (int q = 0; q < kPanel; ++q) d[q] = dot_scalar(c + static_cast<size_t>(q) * ld, t, nb);
+  }
 
   static void axpy_scalar(const T* c, double a, double* t, int nb) {
     for (int i = 0; i < nb; ++i) t[i] += static_cast<double>(c[i]) * a;
@@ -351,17 +549,100 @@ class SupernodalSolve {
     return r;
   }
 
+  // four float (or double) columns as doubles, rows i .. i+7
+  __attribute__((target("avx2,fma"))) static void load8(const T* c, __m256d& lo, __m256d& hi) {
+    if constexpr (std::is_same_v<T, float>) {
+      const __m256 v = _mm256_loadu_ps(c);
+      lo = _mm256_cvtps_pd(_mm256_castps256_ps128(v));
+      hi = _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1));
+    } else {
+      lo = _mm256_loadu_pd(c);
+      hi = _mm256_loadu_pd(c + 4);
+    }
+  }
+
+  __attribute__((target("avx2,fma"))) static void panel_axpy_avx2(const T* c, int ld,
+                                                                   const double* a, double* t,
+                                                                   int nb) {
+    const size_t l = static_cast<size_t>(ld);
+    const __m256d a0 = _mm256_set1_pd(a[0]), a1 = _mm256_set1_pd(a[1]),
+                  a2 = _mm256_set1_pd(a[2]), a3 = _mm256_set1_pd(a[3]);
+    int i = 0;
+    for (; i + 8 <= nb; i += 8) {
+      __m256d t0 = _mm256_loadu_pd(t + i), t1 = _mm256_loadu_pd(t + i + 4), lo, hi;
+      load8(c + i, lo, hi);
+      t0 = _mm256_fnmadd_pd(lo, a0, t0);
+      t1 = _mm256_fnmadd_pd(hi, a0, t1);
+      load8(c + l + i, lo, hi);
+      t0 = _mm256_fnmadd_pd(lo, a1, t0);
+      t1 = _mm256_fnmadd_pd(hi, a1, t1);
+      load8(c + 2 * l + i, lo, hi);
+      t0 = _mm256_fnmadd_pd(lo, a2, t0);
+      t1 = _mm256_fnmadd_pd(hi, a2, t1);
+      load8(c + 3 * l + i, lo, hi);
+      t0 = _mm256_fnmadd_pd(lo, a3, t0);
+      t1 = _mm256_fnmadd_pd(hi, a3, t1);
+      _mm256_storeu_pd(t + i, t0);
+      _mm256_storeu_pd(t + i + 4, t1);
+    }
+    for (; i < nb; ++i) {
+      t[i] -= static_cast<double>(c[i]) * a[0] + static_cast<double>(c[l + i]) * a[1] +
+              static_cast<double>(c[2 * l + i]) * a[2] + static_cast<double>(c[3 * l + i]) * a[3];
+    }
+  }
+
+  __attribute__((target("avx2,fma"))) static void panel_dot_avx2(const T* c, int ld,
+                                                                  const double* t, int nb,
+                                                                  double* d) {
+    const size_t l = static_cast<size_t>(ld);
+    // two accumulators per column: eight independent chains hide the FMA latency
+    __m256d s0 = _mm256_setzero_pd(), s1 = s0, s2 = s0, s3 = s0, u0 = s0, u1 = s0, u2 = s0,
+            u3 = s0;
+    int i = 0;
+    for (; i + 8 <= nb; i += 8) {
+      const __m256d t0 = _mm256_loadu_pd(t + i), t1 = _mm256_loadu_pd(t + i + 4);
+      __m256d lo, hi;
+      load8(c + i, lo, hi);
+      s0 = _mm256_fmadd_pd(lo, t0, s0);
+      u0 = _mm256_fmadd_pd(hi, t1, u0);
+      load8(c + l + i, lo, hi);
+      s1 = _mm256_fmadd_pd(lo, t0, s1);
+      u1 = _mm256_fmadd_pd(hi, t1, u1);
+      load8(c + 2 * l + i, lo, hi);
+      s2 = _mm256_fmadd_pd(lo, t0, s2);
+      u2 = _mm256_fmadd_pd(hi, t1, u2);
+      load8(c + 3 * l + i, lo, hi);
+      s3 = _mm256_fmadd_pd(lo, t0, s3);
+      u3 = _mm256_fmadd_pd(hi, t1, u3);
+    }
+    // horizontal sums of the four columns' accumulators at once
+    s0 = _mm256_add_pd(s0, u0);
+    s1 = _mm256_add_pd(s1, u1);
+    s2 = _mm256_add_pd(s2, u2);
+    s3 = _mm256_add_pd(s3, u3);
+    const __m256d h01 = _mm256_hadd_pd(s0, s1), h23 = _mm256_hadd_pd(s2, s3);
+    const __m256d sum = _mm256_add_pd(_mm256_permute2f128_pd(h01, h23, 0x20),
+                                      _mm256_permute2f128_pd(h01, h23, 0x31));
+    _mm256_storeu_pd(d, sum);
+    for (; i < nb; ++i) {
+      d[0] += static_cast<double>(c[i]) * t[i];
+      d[1] += static_cast<double>(c[l + i]) * t[i];
+      d[2] += static_cast<double>(c[2 * l + i]) * t[i];
+      d[3] += static_cast<double>(c[3 * l + i]) * t[i];
+    }
+  }
+
 #endif
 
   static Kernels pick() {
 #if ACUS_X86_KERNELS
     __builtin_cpu_init();
     if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
-      return {&axpy_avx2, &dot_avx2};
+      return {&axpy_avx2, &dot_avx2, &panel_axpy_avx2, &panel_dot_avx2};
     }
-    return {&axpy_sse2, &dot_sse2};
+    return {&axpy_sse2, &dot_sse2, &panel_axpy_scalar, &panel_dot_scalar};
 #else
-    return {&axpy_scalar, &dot_scalar};
+    return {&axpy_scalar, &dot_scalar, &panel_axpy_scalar, &panel_dot_scalar};
 #endif
   }
 
@@ -374,6 +655,16 @@ class SupernodalSolve {
   std::vector<int> iperm, col_super, sparent, mark, reach;
   int mark_stamp = 0;
   std::vector<double> ycols, wcols;
+  // the split for two cores (plan_parts): per supernode its part (0, 1 or kTop), each part's
+  // supernodes ascending, the rows (columns of L) of the top part, and each part's work
+  static constexpr int kTop = 2;
+  std::vector<int> part_of, all, top_rows;
+  std::array<std::vector<int>, 3> part_nodes, lists;
+  std::array<double, 3> split_work{};
+  struct Scratch {
+    std::vector<double> w, top;
+  };
+  std::array<Scratch, 2> scratch;
 };
 
 // CHOLMOD supernodal LLᵀ through Eigen, plus a symbolic analysis from a given fill-reducing
@@ -445,6 +736,9 @@ constexpr int kMatrixFreeIterations = 7;
 // the stale factor is asked to be replaced once its direct answer's residual passes this fraction
 // of the PCG tolerance (before it starts to cost iterations); at rest it is never replaced
 constexpr double kRefreshFraction = 0.1;
+
+// nice value of the asynchronous factorisation worker (0 is the step's)
+constexpr int kWorkerNice = 10;
 
 double since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
@@ -794,6 +1088,10 @@ struct TissueSolver::Impl {
   long generation = 0;                   // solves so far; a factor's generation is the solve
   long factor_gen = 0;                   // whose matrix it was made from
   long factor_serial = 0;                // +1 whenever `factor` changes (compliance caches)
+  // the step's second core: the triangular solves of the single-precision factor split over
+  // two threads (SupernodalSolve::plan_parts)
+  std::unique_ptr<ForkJoin> fork;
+
   // async worker
   std::thread worker;
   std::mutex mutex;
@@ -829,15 +1127,16 @@ struct TissueSolver::Impl {
 
   // rotation correction of the stale factor (see compute_warp)
   bool warp = false, warp_done = false;
-  std::vector<Eigen::Vector4d> node_q;
+  std::vector<Eigen::Vector4d> el_dq;  // compute_warp: per element its rotation change
   std::vector<Eigen::Matrix3d> node_r;
 
   // scratch
-  Eigen::VectorXd rhs, sol, r, z, p, q, fext, pf, qf, wtmp;
+  Eigen::VectorXd rhs, sol, r, z, p, q, fext, pf, qf, qf2, wtmp;
   Eigen::MatrixXd column_in, column_out; // factor_solve_columns: right-hand sides, solutions
   std::vector<int> column_rows;          // and their non-zero rows
 
-  Impl(const Model& m, const TissueSolverSettings& s) : model(m), settings(s) {}
+  Impl(const Model& m, const TissueSolverSettings& s)
+      : model(m), settings(s), fork(std::make_unique<ForkJoin>(s.threads >= 2)) {}
 
   ~Impl() {
     if (worker.joinable()) {
@@ -1092,12 +1391,22 @@ struct TissueSolver::Impl {
     pass_bad = it == bad_flag.end() ? -1 : static_cast<int>(it - bad_flag.begin());
   }
 
+  // the elements, then the nodes, in two halves on the two cores (each writes only its own
+  // elements' or nodes' results: the same bits whichever core runs which half)
   void element_pass(const Eigen::Matrix3Xd& x) {
     const int n_el = static_cast<int>(el.size());
-    for (int e = 0; e < n_el; ++e) element_kernel(e, x.data());
-    for (int node = 0; node < n_nodes; ++node) gather_force(node);
+    const double* xp = x.data();
+    fork->run(2, [&](int h) {
+      for (int e = half_begin(n_el, h); e < half_begin(n_el, h + 1); ++e) element_kernel(e, xp);
+    });
+    fork->run(2, [&](int h) {
+      for (int i = half_begin(n_nodes, h); i < half_begin(n_nodes, h + 1); ++i) gather_force(i);
+    });
     first_bad();
   }
+
+  // start of half h (0, 1; 2 is the end) of n items
+  static int half_begin(int n, int h) { return static_cast<int>(static_cast<long>(n) * h / 2); }
 
   // makes the pass results those of positions x: nothing when they are bitwise the last
   // pass's, the elements of the nodes that changed when few did (prescribed boundary nodes
@@ -1207,13 +1516,32 @@ struct TissueSolver::Impl {
   // gradients g_k, the strain of p is sym(P), P = Σ_k p_k g_kᵀ, its stress
   // s (λ tr P I + μ (P + Pᵀ)) and the nodal forces V σ g_k: the same operator as the
   // assembled blocks (isotropic elasticity commutes with the rotation)
+  // The two halves of the elements go to the two cores, each into its own nodal sums (qf,
+  // qf2), added per DOF at the end: the same bits whichever core runs which half.
   void matrix_free_product(const Eigen::VectorXd& in, Eigen::VectorXd& out) {
     double* pp = pf.data();
-    double* qq = qf.data();
     for (int j = 0; j < 3 * n_nodes; ++j) pp[j] = dof[j] >= 0 ? in[dof[j]] : 0.0;
-    qf.setZero();
+    if (qf2.size() != qf.size()) qf2.resize(qf.size());
     const int n_el = static_cast<int>(el.size());
-    for (int e = 0; e < n_el; ++e) {
+    fork->run(2, [&](int h) {
+      Eigen::VectorXd& qv = h == 0 ? qf : qf2;
+      qv.setZero();
+      element_products(pp, qv.data(), half_begin(n_el, h), half_begin(n_el, h + 1));
+    });
+    const double* q1 = qf.data();
+    const double* q2 = qf2.data();
+    for (int node = 0; node < n_nodes; ++node) {
+      const double m = mass_term(coef, node);
+      for (int k = 0; k < 3; ++k) {
+        const int i = dof[3 * node + k];
+        if (i >= 0) out[i] = (q1[3 * node + k] + q2[3 * node + k]) + m * in[i];
+      }
+    }
+  }
+
+  // qq += Σ_e K_e p over elements e0 .. e1-1 (all nodes' DOFs, p in pp)
+  void element_products(const double* pp, double* qq, int e0, int e1) const {
+    for (int e = e0; e < e1; ++e) {
       const ElementOp& ed = op[e];
       const double sc = coef.ck + coef.cb * ed.beta;
       const double la = sc * ed.vl, mu = sc * ed.vm;
@@ -1251,13 +1579,6 @@ struct TissueSolver::Impl {
       q0[1] -= s0[1];
       q0[2] -= s0[2];
     }
-    for (int node = 0; node < n_nodes; ++node) {
-      const double m = mass_term(coef, node);
-      for (int k = 0; k < 3; ++k) {
-        const int i = dof[3 * node + k];
-        if (i >= 0) out[i] = qq[3 * node + k] + m * in[i];
-      }
-    }
   }
 
   // out = A in, with the assembled matrix when it is current, element by element otherwise
@@ -1290,6 +1611,11 @@ struct TissueSolver::Impl {
   void start_worker() {
     worker = std::thread([this] {
       serial_openmp();
+      // The factorisations are background work: below the step, its helper and the device
+      // loops, so that when they want both cores the worker waits rather than they (the
+      // factor in use then ages a little and costs the PCG an iteration more, no more).
+      // Linux applies a thread's nice value to that thread alone.
+      setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), kWorkerNice);
       SpMat local = a;  // same pattern; the values are replaced for every request
       const std::vector<int> perm = ordering;  // fixed once made (before the worker starts)
       std::vector<Rotated> w;
@@ -1405,24 +1731,32 @@ struct TissueSolver::Impl {
   bool compute_warp() {
     const std::vector<Eigen::Quaterniond>& qf = factor->rotations;
     if (qf.size() != rot_q.size() || factor_gen == generation) return false;
-    node_q.assign(n_nodes, Eigen::Vector4d::Zero());
-    for (size_t e = 0; e < el.size(); ++e) {
-      const Eigen::Vector4d dq = (rot_q[e] * qf[e].conjugate()).coeffs();
-      for (int k = 0; k < 4; ++k) {
-        Eigen::Vector4d& acc = node_q[el[e].node[k]];
-        if (acc.dot(dq) < 0.0) {
-          acc -= dq;
-        } else {
-          acc += dq;
-        }
+    // per element its rotation change, then per node the sum over its elements in ascending
+    // order (the adjacency's), each in two halves on the two cores
+    const int n_el = static_cast<int>(el.size());
+    el_dq.resize(n_el);
+    fork->run(2, [&](int h) {
+      for (int e = half_begin(n_el, h); e < half_begin(n_el, h + 1); ++e) {
+        el_dq[e] = (rot_q[e] * qf[e].conjugate()).coeffs();
       }
-    }
+    });
     node_r.resize(n_nodes);
-    for (int i = 0; i < n_nodes; ++i) {
-      const double nrm = node_q[i].norm();
-      node_r[i] = nrm > 0.0 ? Eigen::Quaterniond(node_q[i] / nrm).toRotationMatrix()
-                            : Eigen::Matrix3d::Identity();
-    }
+    fork->run(2, [&](int h) {
+      for (int i = half_begin(n_nodes, h); i < half_begin(n_nodes, h + 1); ++i) {
+        Eigen::Vector4d acc = Eigen::Vector4d::Zero();
+        for (int j = node_el_ptr[i]; j < node_el_ptr[i + 1]; ++j) {
+          const Eigen::Vector4d& dq = el_dq[node_el[j] >> 2];
+          if (acc.dot(dq) < 0.0) {
+            acc -= dq;
+          } else {
+            acc += dq;
+          }
+        }
+        const double nrm = acc.norm();
+        node_r[i] = nrm > 0.0 ? Eigen::Quaterniond(acc / nrm).toRotationMatrix()
+                              : Eigen::Matrix3d::Identity();
+      }
+    });
     return true;
   }
 
@@ -1433,7 +1767,7 @@ struct TissueSolver::Impl {
     ++factor_solves;
     if (single && factor->single_ready) {
       out.resize(in.size());
-      factor->single.solve(in.data(), out.data());
+      factor->single.solve(in.data(), out.data(), fork.get());
     } else {
       out = factor->solve(in);
     }
@@ -1822,7 +2156,7 @@ bool TissueSolver::factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b) {
     m.column_in = b;
     m.column_out.resize(b.rows(), b.cols());
     m.factor->single.solve_columns(m.column_in.data(), m.column_out.data(),
-                                   static_cast<int>(b.cols()), rows);
+                                   static_cast<int>(b.cols()), rows, m.fork.get());
     b = m.column_out;
     return true;
   }
@@ -1834,6 +2168,13 @@ bool TissueSolver::factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b) {
   }
   return true;
 }
+int TissueSolver::solve_parts() const {
+  const Impl& m = *impl_;
+  return m.factor && m.factor->single_ready && m.factor->single.splits() && m.fork->parallel()
+             ? 2
+             : 1;
+}
+
 int TissueSolver::free_dofs() const { return impl_->n_free; }
 
 TissueSolveReport TissueSolver::dynamic_step(State& s, double h) {

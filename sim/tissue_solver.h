@@ -101,6 +101,11 @@ class TissueSolver {
   /// wrong size.
   bool factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b);
 
+  /// For tests and benchmarks: the cores the current factor's single-precision solves run on,
+  /// 2 when the settings allow a second thread and the factor's elimination tree splits into
+  /// two parts of similar work, else 1 (also without a factor).
+  int solve_parts() const;
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

@@ -16,7 +16,7 @@ acus_test(sim_tests
           sim/simulation_test.cpp sim/tissue_solver_test.cpp
           sim/mesh_io_test.cpp sim/timoshenko_beam_test.cpp
           sim/constraint_solver_test.cpp sim/collision_test.cpp sim/needle_tissue_test.cpp
-          sim/needle_bevel_test.cpp sim/tip_jacobian_test.cpp
+          sim/needle_bevel_test.cpp sim/tip_jacobian_test.cpp sim/fork_join_test.cpp
   LIBS acus_sim)
 acus_test(devices_tests
   SOURCES devices/em_tracker_test.cpp devices/crc32_test.cpp devices/teleop_packet_test.cpp

@@ -316,6 +316,7 @@ refactor = "every-n"
 refactor_interval = 7
 cg_max_iterations = 12
 cg_tolerance = 1e-6
+threads = 1
 )",
                                         "x.toml");
   ASSERT_TRUE(r.ok()) << r.error;
@@ -326,6 +327,8 @@ cg_tolerance = 1e-6
   EXPECT_EQ(p.tissue.refactor_interval, 7);
   EXPECT_EQ(p.tissue.cg_max_iterations, 12);
   EXPECT_DOUBLE_EQ(p.tissue.cg_tolerance, 1e-6);
+  EXPECT_EQ(p.tissue.threads, 1);
+  EXPECT_EQ(sim::TissueSolverSettings{}.threads, 2);
 }
 
 TEST(Scenario, ConvertsUnitsAndNormalisesDirections) {
@@ -537,6 +540,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "x.toml:10: simulation.refactor_interval must be >= 1 and <= 100000, got 0"},
         BadCase{"CgToleranceOne", kBase + "[simulation]\ncg_tolerance = 1.0\n",
                 "x.toml:10: simulation.cg_tolerance must be > 0 and < 1, got 1.0"},
+        BadCase{"ThreeThreads", kBase + "[simulation]\nthreads = 3\n",
+                "x.toml:10: simulation.threads must be >= 1 and <= 2, got 3"},
         BadCase{"DuplicateProbeNames",
                 kBase + "[[probes]]\nname = \"p\"\nposition_mm = [0, 0, -1]\n"
                         "[[probes]]\nname = \"p\"\nposition_mm = [0, 0, -2]\n",

@@ -348,5 +348,102 @@ TEST(TissueSolverFastPath, CompliancePointColumnsSolveTheFactorisedSystem) {
   }
 }
 
+// The step's second core (sim/fork_join.h, TissueSolverSettings::threads): the single-precision
+// triangular solves split over two parts of the elimination tree, the element pass, the
+// matrix-free products and the rotation correction in halves. One core and two give the same
+// answers: bitwise for the element pass (each element and node is computed on its own, in the
+// same order), to rounding for the solves and products (the halves' sums are added at the
+// end), and so the same steps to well within the PCG's tolerance.
+TEST(TissueSolverFastPath, TwoCoresGiveTheAnswersOfOne) {
+  auto params = [](int threads) {
+    ModelParams p;
+    p.phantom.size = {0.044, 0.044, 0.032};
+    p.phantom.layer_thickness = {0.032};
+    p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
+    p.phantom.refine_radius = 0.0;
+    p.layers[0].rayleigh_mass = 1.0;
+    p.layers[0].rayleigh_stiffness = 0.01;
+    PrescribedDisplacement indenter;
+    indenter.box = Eigen::AlignedBox3d(Eigen::Vector3d(-0.0081, -0.0081, -0.0001),
+                                       Eigen::Vector3d(0.0081, 0.0081, 0.0001));
+    indenter.displacement = Eigen::Vector3d(0.001, 0.0, -0.005);
+    indenter.ramp_time = 0.5;
+    p.prescribed = {indenter};
+    p.solver.tissue.refactor = RefactorPolicy::EveryN;  // no worker: the same factors in both
+    p.solver.tissue.refactor_interval = 8;
+    p.solver.tissue.threads = threads;
+    return p;
+  };
+  ModelBuild b1 = build_model(params(1)), b2 = build_model(params(2));
+  ASSERT_TRUE(b1.model && b2.model);
+  const Model& m = *b1.model;
+  TissueSolver one(m, b1.model->solver.tissue), two(m, b2.model->solver.tissue);
+
+  // the element pass: bitwise
+  State s1 = make_rest_state(m, Pose::Identity());
+  s1.x = deformed(m, 0.02);
+  State s2 = s1;
+  one.compute_stress(s1);
+  two.compute_stress(s2);
+  ASSERT_EQ(s1.tet_von_mises.size(), m.mesh.tets.size());
+  for (size_t e = 0; e < m.mesh.tets.size(); ++e) {
+    ASSERT_EQ(s1.tet_von_mises[e], s2.tet_von_mises[e]) << "element " << e;
+  }
+  // the matrix-free product: to rounding
+  const double h = m.solver.time_step;
+  std::srand(11);
+  const Eigen::VectorXd v = Eigen::VectorXd::Random(one.free_dofs());
+  const Eigen::VectorXd p1 = one.system_product(s1, h, v, true);
+  const Eigen::VectorXd p2 = two.system_product(s2, h, v, true);
+  EXPECT_LT((p1 - p2).norm(), 1e-13 * p1.norm());
+
+  // the solves with the factor made at the equilibrium: to rounding
+  State r1 = make_rest_state(m, Pose::Identity()), r2 = r1;
+  ASSERT_TRUE(one.static_solve(r1).ok);
+  ASSERT_TRUE(two.static_solve(r2).ok);
+  EXPECT_EQ(one.solve_parts(), 1);
+  ASSERT_EQ(two.solve_parts(), 2) << "the test mesh's elimination tree should split";
+  const int nf = one.free_dofs();
+  Eigen::MatrixXd bx = Eigen::MatrixXd::Zero(nf, 4);
+  for (int k = 0, found = 0; k < m.mesh.nodes.cols() && found < 3; k += 5) {
+    const int d = one.node_dof(k);
+    if (d < 0) continue;
+    for (int c = 0; c < 3; ++c) bx(d + c, c) = 1.0 / (1 + found);
+    ++found;
+  }
+  bx.col(3) = Eigen::VectorXd::Random(nf);
+  Eigen::MatrixXd x1 = bx, x2 = bx;
+  ASSERT_TRUE(one.factor_solve_columns(x1));
+  ASSERT_TRUE(two.factor_solve_columns(x2));
+  for (int c = 0; c < bx.cols(); ++c) {
+    EXPECT_LT((x1.col(c) - x2.col(c)).norm(), 1e-12 * x1.col(c).norm()) << "column " << c;
+    // and it is the factorised system's answer (to the single precision copy's ~1e-7)
+    const Eigen::VectorXd ax = two.system_product(r2, h, x2.col(c), false);
+    EXPECT_LT((ax - bx.col(c)).norm(), 1e-5 * bx.col(c).norm()) << "column " << c;
+  }
+
+  // 40 steps of the moving indenter: the same iterations and positions
+  Simulation sim1(std::move(*b1.model), Pose::Identity());
+  Simulation sim2(std::move(*b2.model), Pose::Identity());
+  int cg = 0;
+  for (int k = 0; k < 40; ++k) {
+    sim1.step(StepInputs{Pose::Identity()});
+    sim2.step(StepInputs{Pose::Identity()});
+    ASSERT_FALSE(sim1.paused() || sim2.paused()) << "step " << k;
+    EXPECT_EQ(sim1.last_report().cg_iterations, sim2.last_report().cg_iterations) << "step " << k;
+    cg += sim2.last_report().cg_iterations;
+  }
+  EXPECT_GT(cg, 0);  // the stale factors' PCG, i.e. the split solves, did run
+  const Eigen::Matrix3Xd u1 = sim1.state().x - sim1.model().mesh.nodes;
+  const Eigen::Matrix3Xd u2 = sim2.state().x - sim2.model().mesh.nodes;
+  const double scale = u1.cwiseAbs().maxCoeff();
+  ASSERT_GT(scale, 1e-3);
+  // Rounding-level differences do not stay at rounding: the history guess's least squares
+  // (cg 0 steps) amplifies them to ~1e-7 of the displacement (measured: 4.5e-10 m of 4 mm after
+  // 40 steps), still far below the answers' own error at the PCG tolerance (the loose/direct
+  // comparison above: 2e-5).
+  EXPECT_LT((u1 - u2).cwiseAbs().maxCoeff(), 1e-6 * scale);
+}
+
 }  // namespace
 }  // namespace acus::sim
