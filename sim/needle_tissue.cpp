@@ -13,6 +13,7 @@
 #include <Eigen/LU>
 
 #include "sim/collision.h"
+#include "sim/fork_join.h"
 #include "sim/tissue_solver.h"
 
 namespace acus::sim {
@@ -134,6 +135,7 @@ struct NeedleTissue::Impl {
   Eigen::MatrixXd wn;                 // the needle's part of W
   Eigen::VectorXd dfree, lambda, delta, applied;  // applied: the forces FM already had
   Eigen::VectorXd needle_loads;                    // gravity + predicted forces
+  std::vector<Eigen::Vector3d> df;                 // correct(): per point its force change
   PgsSettings pgs;
   InteractionReport rep;
   HapticProblem haptic;
@@ -208,23 +210,31 @@ struct NeedleTissue::Impl {
 
   // W += the tissue part e_rᵀ (N_pᵀ X_q) e_c for every pair of points with a tissue side;
   // cols(i) gives point i's columns
+  // (the points p in two halves on the step's two cores: each writes only its own rows of W)
   template <class Columns>
   void add_tissue_part(TissueSolver& tissue, Eigen::MatrixXd& w, Columns cols) const {
-    for (const CPoint& p : pts) {
-      if (p.tp.count == 0) continue;  // a rigid obstacle: no tissue side
-      int dof[TissuePoint::kMaxNodes];
-      for (int k = 0; k < p.tp.count; ++k) dof[k] = tissue.node_dof(p.tp.node[k]);
-      for (size_t j = 0; j < pts.size(); ++j) {
-        const CPoint& q = pts[j];
-        if (q.tp.count == 0) continue;
-        const Eigen::MatrixXd& xq = cols(j);
-        Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
-        for (int k = 0; k < p.tp.count; ++k) {
-          if (dof[k] >= 0) c += p.tp.w[k] * xq.block<3, 3>(dof[k], 0);
-        }
-        w.block(p.row0, q.row0, p.rows, q.rows) +=
-            p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
+    const int np = static_cast<int>(pts.size());
+    tissue.fork_join().run(2, [&](int h) {
+      for (int i = np * h / 2; i < np * (h + 1) / 2; ++i) add_tissue_rows(tissue, w, cols, pts[i]);
+    });
+  }
+
+  template <class Columns>
+  void add_tissue_rows(TissueSolver& tissue, Eigen::MatrixXd& w, Columns& cols,
+                       const CPoint& p) const {
+    if (p.tp.count == 0) return;  // a rigid obstacle: no tissue side
+    int dof[TissuePoint::kMaxNodes];
+    for (int k = 0; k < p.tp.count; ++k) dof[k] = tissue.node_dof(p.tp.node[k]);
+    for (size_t j = 0; j < pts.size(); ++j) {
+      const CPoint& q = pts[j];
+      if (q.tp.count == 0) continue;
+      const Eigen::MatrixXd& xq = cols(j);
+      Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+      for (int k = 0; k < p.tp.count; ++k) {
+        if (dof[k] >= 0) c += p.tp.w[k] * xq.block<3, 3>(dof[k], 0);
       }
+      w.block(p.row0, q.row0, p.rows, q.rows) +=
+          p.e.leftCols(p.rows).transpose() * c * q.e.leftCols(q.rows);
     }
   }
 
@@ -888,14 +898,25 @@ void NeedleTissue::correct(State& s, TissueSolver& tissue, double h) {
     const Eigen::VectorXd dlambda = m.lambda - m.applied;
     const Eigen::VectorXd dq = m.xn * dlambda;
     m.beam.apply_increment(s.needle, dq, h);
-    // tissue: Δx = Σ_p X_p (−f_p)
-    Eigen::VectorXd dx = Eigen::VectorXd::Zero(tissue.free_dofs());
-    for (const CPoint& p : m.pts) {
+    // tissue: Δx = Σ_p X_p (−f_p), the DOFs in two halves on the step's two cores (each DOF's
+    // sum over the points in the same order: the same bits as on one core)
+    const int nf = tissue.free_dofs();
+    Eigen::VectorXd dx = Eigen::VectorXd::Zero(nf);
+    m.df.resize(m.pts.size());
+    for (size_t i = 0; i < m.pts.size(); ++i) {
+      const CPoint& p = m.pts[i];
       const Eigen::Vector3d f = p.e.leftCols(p.rows) * m.lambda.segment(p.row0, p.rows);
-      if (p.xt) dx.noalias() -= *p.xt * (p.e.leftCols(p.rows) * dlambda.segment(p.row0, p.rows));
+      m.df[i] = p.e.leftCols(p.rows) * dlambda.segment(p.row0, p.rows);
       is.base_force += f;
       is.base_torque += (p.bp.position - s.needle_base.translation()).cross(f);
     }
+    tissue.fork_join().run(2, [&](int h) {
+      const int r0 = nf * h / 2, len = nf * (h + 1) / 2 - r0;
+      for (size_t i = 0; i < m.pts.size(); ++i) {
+        const CPoint& p = m.pts[i];
+        if (p.xt) dx.segment(r0, len).noalias() -= p.xt->middleRows(r0, len) * m.df[i];
+      }
+    });
     for (int i = 0; i < s.x.cols(); ++i) {
       const int d = tissue.node_dof(i);
       if (d < 0) continue;

@@ -2168,6 +2168,8 @@ bool TissueSolver::factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b) {
   }
   return true;
 }
+ForkJoin& TissueSolver::fork_join() { return *impl_->fork; }
+
 int TissueSolver::solve_parts() const {
   const Impl& m = *impl_;
   return m.factor && m.factor->single_ready && m.factor->single.splits() && m.fork->parallel()

@@ -33,6 +33,8 @@ struct TissueSolveReport {
 };
 
 /// The tissue solver bound to one model.
+class ForkJoin;
+
 class TissueSolver {
  public:
   /// Precomputes rest data, element stiffness, lumped mass and the sparsity pattern.
@@ -100,6 +102,10 @@ class TissueSolver {
   /// single-precision copy of the factor when it has one. False without a factor or for a
   /// wrong size.
   bool factor_solve_columns(Eigen::Ref<Eigen::MatrixXd> b);
+
+  /// The step's second core (a helper thread when the settings' threads is 2), for the other
+  /// stages of the step to share (sim/fork_join.h); not to be used concurrently with the solver.
+  ForkJoin& fork_join();
 
   /// For tests and benchmarks: the cores the current factor's single-precision solves run on,
   /// 2 when the settings allow a second thread and the factor's elimination tree splits into
