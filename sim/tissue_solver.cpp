@@ -1609,15 +1609,18 @@ struct TissueSolver::Impl {
   // the worker sleeps and leaves the memory bandwidth to the step's triangular solves, and
   // the step copies the rotated gradients once per factorisation, not every step.
   void start_worker() {
-    worker = std::thread([this] {
+    // the worker's own copies of the pattern and the ordering, made here: the step goes on
+    // assembling into `a` while the worker starts (ThreadSanitizer saw the copy race with it)
+    SpMat pattern = a;
+    std::vector<int> order = ordering;  // fixed once made (before the worker starts)
+    worker = std::thread([this, local = std::move(pattern), perm = std::move(order)]() mutable {
       serial_openmp();
       // The factorisations are background work: below the step, its helper and the device
       // loops, so that when they want both cores the worker waits rather than they (the
       // factor in use then ages a little and costs the PCG an iteration more, no more).
       // Linux applies a thread's nice value to that thread alone.
       setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), kWorkerNice);
-      SpMat local = a;  // same pattern; the values are replaced for every request
-      const std::vector<int> perm = ordering;  // fixed once made (before the worker starts)
+      // `local` has A's pattern; its values are replaced for every request
       std::vector<Rotated> w;
       std::vector<Eigen::Quaterniond> q_local;
       std::unique_ptr<Factor> f;
