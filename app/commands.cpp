@@ -577,6 +577,7 @@ int cmd_bench(const BenchOptions& o) {
     j["constraint_rows"] = rows;
     j["cc_relative_error"] = cc_error;
     j["warmup_s"] = warmup;
+    j["threads"] = model.solver.tissue.threads;
     nlohmann::json stages = nlohmann::json::object();
     for (const auto& [name, v] : stage_s) {
       const Stats s = summary(v);
@@ -600,8 +601,9 @@ int cmd_bench(const BenchOptions& o) {
     std::cout << j.dump(2) << "\n";
     return kExitOk;
   }
-  std::printf("%s: %ld nodes, %zu elements, %ld DOF, %d steps\n", o.scenario.c_str(), nodes,
-              model.mesh.tets.size(), 3 * nodes, o.steps);
+  std::printf("%s: %ld nodes, %zu elements, %ld DOF, %d steps, %d thread%s\n", o.scenario.c_str(),
+              nodes, model.mesh.tets.size(), 3 * nodes, o.steps, model.solver.tissue.threads,
+              model.solver.tissue.threads == 1 ? "" : "s");
   std::printf("constraint rows %.1f (mean), warm-up %.2f s, CC relative error %.2e\n", rows,
               warmup, cc_error);
   // seed 000's timing table: min, mean, max and share of the mean step; the tissue's

@@ -330,6 +330,7 @@ TEST_F(Cli, BenchPrintsJson) {
   EXPECT_GT(j["nodes"].get<int>(), 0);
   EXPECT_EQ(j["dofs"].get<int>(), 3 * j["nodes"].get<int>());
   EXPECT_GT(j["elements"].get<int>(), 0);
+  EXPECT_EQ(j["threads"].get<int>(), 2);  // [simulation] threads' default
   ASSERT_FALSE(j["stages"].empty());
   for (const auto& [name, st] : j["stages"].items()) {
     EXPECT_LE(st["min_ms"].get<double>(), st["mean_ms"].get<double>()) << name;
