@@ -245,7 +245,10 @@ CemRollout rollout_plan(const sim::Model& model, const DriverGeometry& g, const 
   // a fresh simulation per rollout: Simulation::reset() restores the state but not the tissue
   // solver's stale factor nor the needle-tissue compliance cache (keyed by tissue-point ids,
   // which restart at reset), so a reset-based rollout would depend on the one before it
-  sim::Simulation sim(model, g.base_pose(0.0, 0.0, 0.0));
+  sim::Model m = model;
+  // several rollouts already run side by side, one per core: their steps stay on one thread
+  if (s.workers > 1) m.solver.tissue.threads = 1;
+  sim::Simulation sim(std::move(m), g.base_pose(0.0, 0.0, 0.0));
   const auto tip = [&] {
     const Eigen::Matrix3Xd& x = sim.state().needle.x;
     return Eigen::Vector3d(x.col(x.cols() - 1));
