@@ -150,7 +150,11 @@ bool Simulation::advance_tissue(double h) {
       stage_add("assemble", r.assemble_seconds);
       stage_add("factorise", r.factor_seconds);
       stage_add("solve", r.solve_seconds);
-      const int bad = r.ok ? tissue_->find_bad_element(state_) : r.bad_element;
+      // with the needle, the correction moves the tissue again before the stress is wanted:
+      // only the inversion check here, the element pass after the correction
+      const int bad = !r.ok   ? r.bad_element
+                      : needle_ ? tissue_->find_inverted_element(state_)
+                                : tissue_->find_bad_element(state_);
       if (!r.ok || bad >= 0) {
         ok = false;
         report_.bad_element = bad;

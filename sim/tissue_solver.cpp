@@ -1286,7 +1286,10 @@ struct TissueSolver::Impl {
   // stress report and the inversion check. The element forces are kept per element and summed
   // per node in a fixed order, so that a partial pass (the elements of the nodes that moved)
   // gives bitwise the same forces as a full one.
-  void element_kernel(int e, const double* xp) {
+  // Element e's deformation gradient F at positions xp and det F; false when one of its 12
+  // coordinates is not finite (F is then not computed). Shared by element_kernel and
+  // first_inverted, so that both judge an element alike.
+  bool deformation(int e, const double* xp, Eigen::Matrix3d& fm, double& det) const {
     const ElementData& ed = el[e];
     const double* x0 = xp + 3 * ed.node[0];
     const double* x1 = xp + 3 * ed.node[1];
@@ -1297,16 +1300,9 @@ struct TissueSolver::Impl {
     const double d3[3] = {x3[0] - x0[0], x3[1] - x0[1], x3[2] - x0[2]};
     const double check = x0[0] + x0[1] + x0[2] + d1[0] + d1[1] + d1[2] + d2[0] + d2[1] + d2[2] +
                          d3[0] + d3[1] + d3[2];
-    double* fe = pass_fe[e].data();
-    if (!std::isfinite(check)) {  // NaN or Inf somewhere among the 12 coordinates
-      bad_flag[e] = 1;
-      pass_vm[e] = std::numeric_limits<double>::quiet_NaN();
-      std::fill(fe, fe + 12, 0.0);
-      return;  // keeps its rotation: a warm start for when the positions are sane again
-    }
+    if (!std::isfinite(check)) return false;  // NaN or Inf somewhere among the 12 coordinates
     const double* g = ed.g;
     // F = Σ_k (x_k - x_0) ∇N_kᵀ
-    Eigen::Matrix3d fm;
     fm(0, 0) = d1[0] * g[0] + d2[0] * g[3] + d3[0] * g[6];
     fm(0, 1) = d1[0] * g[1] + d2[0] * g[4] + d3[0] * g[7];
     fm(0, 2) = d1[0] * g[2] + d2[0] * g[5] + d3[0] * g[8];
@@ -1316,12 +1312,45 @@ struct TissueSolver::Impl {
     fm(2, 0) = d1[2] * g[0] + d2[2] * g[3] + d3[2] * g[6];
     fm(2, 1) = d1[2] * g[1] + d2[2] * g[4] + d3[2] * g[7];
     fm(2, 2) = d1[2] * g[2] + d2[2] * g[5] + d3[2] * g[8];
-    {
-      const double det = fm(0, 0) * (fm(1, 1) * fm(2, 2) - fm(1, 2) * fm(2, 1)) -
-                         fm(0, 1) * (fm(1, 0) * fm(2, 2) - fm(1, 2) * fm(2, 0)) +
-                         fm(0, 2) * (fm(1, 0) * fm(2, 1) - fm(1, 1) * fm(2, 0));
-      bad_flag[e] = det > 0.0 ? 0 : 1;
+    det = fm(0, 0) * (fm(1, 1) * fm(2, 2) - fm(1, 2) * fm(2, 1)) -
+          fm(0, 1) * (fm(1, 0) * fm(2, 2) - fm(1, 2) * fm(2, 0)) +
+          fm(0, 2) * (fm(1, 0) * fm(2, 1) - fm(1, 1) * fm(2, 0));
+    return true;
+  }
+
+  // The first element with non-finite positions or det F <= 0 at positions x, or -1: the
+  // element pass's check without its rotations, forces and stress (two halves on the two
+  // cores; the first half's find, if any, is the first)
+  int first_inverted(const Eigen::Matrix3Xd& x) const {
+    const int n_el = static_cast<int>(el.size());
+    const double* xp = x.data();
+    int found[2] = {-1, -1};
+    fork->run(2, [&](int h) {
+      Eigen::Matrix3d fm;
+      double det = 0.0;
+      for (int e = half_begin(n_el, h); e < half_begin(n_el, h + 1); ++e) {
+        if (!deformation(e, xp, fm, det) || !(det > 0.0)) {
+          found[h] = e;
+          return;
+        }
+      }
+    });
+    return found[0] >= 0 ? found[0] : found[1];
+  }
+
+  void element_kernel(int e, const double* xp) {
+    const ElementData& ed = el[e];
+    double* fe = pass_fe[e].data();
+    Eigen::Matrix3d fm;
+    double det = 0.0;
+    if (!deformation(e, xp, fm, det)) {
+      bad_flag[e] = 1;
+      pass_vm[e] = std::numeric_limits<double>::quiet_NaN();
+      std::fill(fe, fe + 12, 0.0);
+      return;  // keeps its rotation: a warm start for when the positions are sane again
     }
+    const double* g = ed.g;
+    bad_flag[e] = det > 0.0 ? 0 : 1;
     Eigen::Matrix3d r = rot_q[e].toRotationMatrix();
     extract_rotation(fm, rot_q[e], r);
     // co-rotated small strain and stress (local axes): sym(Rᵀ F) - I
@@ -2342,6 +2371,15 @@ int TissueSolver::find_bad_element(const State& s) const {
   // the element pass at these positions (kept for compute_stress and the next step)
   impl_->ensure_pass(s.x);
   return impl_->pass_bad;
+}
+
+int TissueSolver::find_inverted_element(const State& s) const {
+  const Impl& m = *impl_;
+  if (m.pass_valid && s.x.cols() == m.pass_x.cols() &&
+      std::memcmp(s.x.data(), m.pass_x.data(), sizeof(double) * s.x.size()) == 0) {
+    return m.pass_bad;
+  }
+  return m.first_inverted(s.x);
 }
 
 }  // namespace acus::sim

@@ -74,6 +74,11 @@ class TissueSolver {
   /// called concurrently with the other members.
   int find_bad_element(const State& state) const;
 
+  /// The same check (the same first element, or -1) without the element pass: only each
+  /// element's det F, so nothing is kept for compute_stress. For positions that change again
+  /// before the stress is wanted (the tissue's free motion, before the needle's correction).
+  int find_inverted_element(const State& state) const;
+
   /// For tests and benchmarks: A p with A = M/h² + D/h + K the implicit Euler matrix at the
   /// state's positions (free DOFs, p and the result of size free_dofs()), from the assembled
   /// matrix or element by element (the PCG uses both: products are matrix-free until a

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <vector>
 
@@ -346,6 +347,34 @@ TEST(TissueSolverFastPath, CompliancePointColumnsSolveTheFactorisedSystem) {
     ASSERT_TRUE(solver.factor_solve_columns(one));
     EXPECT_LT((one.col(0) - x.col(c)).norm(), 1e-12 * x.col(c).norm()) << "column " << c;
   }
+}
+
+// find_inverted_element is find_bad_element's check without the element pass: the same first
+// element (or -1) for sane, inverted and non-finite positions, and the pass's answer when the
+// pass is of these positions
+TEST(TissueSolverFastPath, TheInversionCheckWithoutThePassFindsTheSameElement) {
+  const Model m = two_layer_block();
+  TissueSolver a(m, {}), b(m, {});
+  State s = make_rest_state(m, Pose::Identity());
+  s.x = deformed(m, 0.02);
+  EXPECT_EQ(b.find_inverted_element(s), -1);
+  EXPECT_EQ(a.find_bad_element(s), -1);
+  // push a node through the opposite face of one of its elements: that element inverts (and
+  // maybe others; the first is the same)
+  const auto& tet = m.mesh.tets[37];
+  const Eigen::Vector3d face = (s.x.col(tet[1]) + s.x.col(tet[2]) + s.x.col(tet[3])) / 3.0;
+  s.x.col(tet[0]) = face + 1.5 * (face - s.x.col(tet[0]));
+  const int first = a.find_bad_element(s);
+  ASSERT_GE(first, 0);
+  EXPECT_LE(first, 37);
+  EXPECT_EQ(b.find_inverted_element(s), first);
+  EXPECT_EQ(a.find_inverted_element(s), first);  // from a's pass at these positions
+  s.x = deformed(m, 0.02);
+  s.x(1, m.mesh.tets[5][2]) = std::numeric_limits<double>::quiet_NaN();
+  const int nan_first = a.find_bad_element(s);
+  ASSERT_GE(nan_first, 0);
+  EXPECT_LE(nan_first, 5);
+  EXPECT_EQ(b.find_inverted_element(s), nan_first);
 }
 
 // The step's second core (sim/fork_join.h, TissueSolverSettings::threads): the single-precision
