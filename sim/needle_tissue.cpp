@@ -63,7 +63,6 @@ struct CPoint {
 constexpr double kObstacleMargin = 1e-3;
 
 // one stale point's tissue columns are recomputed with the newest factor every this many steps
-// (postponed while new points get theirs)
 constexpr int kRefreshEvery = 4;
 
 double tip_depth(const Model& model, const Eigen::Vector3d& tip) {
@@ -146,7 +145,6 @@ struct NeedleTissue::Impl {
   std::unordered_map<long, int> cache_used;  // step stamp of last use
   std::unordered_map<long, long> cache_serial_of;  // factor serial each entry was made with
   int stamp = 0;
-  int last_refresh = 0;  // stamp of the last stale point's refresh
 
   explicit Impl(const Model& m)
       : model(m),
@@ -654,28 +652,18 @@ bool NeedleTissue::compliance(TissueSolver& tissue) {
   // Columns of a point are reused across factor changes (the asynchronous factor changes every
   // few steps while a point's columns change only with the tissue's slowly varying stiffness);
   // new points get the current factor's, and one stale point is refreshed every kRefreshEvery
-  // steps (or at the next step without new points), so W mixes factors a few steps apart (symmetrised below). The cost of a full refresh
+  // steps,
+  // so W mixes factors a few steps apart (symmetrised below). The cost of a full refresh
   // (3 solves per point) is what this avoids; see the README's performance section.
-  // The refresh waits for a step without new points: their columns cost the same solves, and
-  // the two together made the slowest steps (the step's 99th percentile).
-  bool any_new = false;
-  for (const CPoint& p : m.pts) {
-    if (p.tp.count > 0 && m.cache.find(p.tp.id) == m.cache.end()) {
-      any_new = true;
-      break;
-    }
-  }
-  const bool refresh_due = !any_new && m.stamp - m.last_refresh >= kRefreshEvery;
   int refreshed = 0;
   for (CPoint& p : m.pts) {
     if (p.tp.count == 0) continue;  // a rigid obstacle: no tissue side
     auto it = m.cache.find(p.tp.id);
     const bool stale = it != m.cache.end() && m.cache_serial_of[p.tp.id] != serial;
-    if (stale && refreshed == 0 && refresh_due) {
+    if (stale && refreshed == 0 && m.stamp % kRefreshEvery == 0) {
       m.cache.erase(it);
       it = m.cache.end();
       ++refreshed;
-      m.last_refresh = m.stamp;
     }
     if (it == m.cache.end()) {
       Eigen::MatrixXd x = Impl::point_columns(tissue, p.tp);
