@@ -32,6 +32,7 @@ endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(AcusDependencies)
+include(AcusPrecompiledHeaders)
 
 enable_testing()
 

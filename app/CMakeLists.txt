@@ -47,6 +47,7 @@ target_link_libraries(acus_app_core
   PUBLIC acus_render acus_guidance acus_devices acus_sim
   PRIVATE acus::openigtlink tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
           acus::opencv acus::plplot nlohmann_json::nlohmann_json)
+acus_precompile(acus_app_core library)
 
 # shipped assets (scenarios, meshes) are found in the source tree when not in the working dir
 target_compile_definitions(acus_app_core PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

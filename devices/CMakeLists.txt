@@ -25,3 +25,4 @@ add_library(acus_devices
 target_link_libraries(acus_devices PUBLIC acus_sim Threads::Threads)
 target_link_libraries(acus_devices PRIVATE acus::gdcm)  # devices/ct_export.cpp
 target_link_libraries(acus_devices PRIVATE acus::opencv)  # devices/ultrasound.cpp
+acus_precompile(acus_devices library)

@@ -13,3 +13,4 @@ add_library(acus_guidance
 )
 target_link_libraries(acus_guidance PUBLIC acus_devices acus_sim)
 target_link_libraries(acus_guidance PRIVATE acus::opencv)  # guidance/us_tip_detection.cpp
+acus_precompile(acus_guidance library)

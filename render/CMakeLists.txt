@@ -8,3 +8,4 @@ add_library(acus_render
   renderer.cpp
 )
 target_link_libraries(acus_render PUBLIC acus_sim)
+acus_precompile(acus_render library)

@@ -18,3 +18,4 @@ add_library(acus_sim
 target_include_directories(acus_sim PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(acus_sim PUBLIC Eigen3::Eigen Threads::Threads
   PRIVATE acus::cholmod acus::bullet tomlplusplus::tomlplusplus)
+acus_precompile(acus_sim sim)

@@ -9,6 +9,11 @@ function(acus_test name)
     ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     ACUS_BINARY="$<TARGET_FILE:acus>")
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+  # precompiled headers (cmake/AcusPrecompiledHeaders.cmake) pay off from about 4 sources
+  list(LENGTH T_SOURCES _n)
+  if(_n GREATER_EQUAL 4)
+    acus_precompile(${name} test)
+  endif()
 endfunction()
 
 acus_test(sim_tests

@@ -22,6 +22,7 @@ target_include_directories(packet_fuzz_driver PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(packet_fuzz_driver PRIVATE Eigen3::Eigen)
 target_compile_options(packet_fuzz_driver PRIVATE -fsanitize=address,undefined -fno-sanitize-recover=all -g)
 target_link_options(packet_fuzz_driver PRIVATE -fsanitize=address,undefined)
+acus_precompile(packet_fuzz_driver fuzz)
 add_test(NAME packet_fuzz_driver_smoke
   COMMAND packet_fuzz_driver --iterations 20000 --seed 1
           ${ACUS_FUZZ_CORPUS}/command.bin ${ACUS_FUZZ_CORPUS}/feedback.bin)
