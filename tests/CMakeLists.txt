@@ -31,9 +31,10 @@ acus_test(devices_tests
           devices/needle_force_source_test.cpp
           devices/raven_arm_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
-# With the precompiled header GCC 12 inlines std::string's operator+ differently here and gives
-# its known false -Warray-bounds on `std::string(ACUS_SOURCE_DIR) + "..."` (seen with the
-# source in /tmp/bt-clone): this file is compiled without it.
+# With a precompiled header GCC 12 inlines std::string's members differently and, in a few
+# files, gives its known false -Warray-bounds on a string moved or built with operator+ (here
+# `std::string(ACUS_SOURCE_DIR) + "..."`, seen with the source in /tmp/bt-clone): such files are
+# compiled without it (also app/experiment.cpp).
 set_source_files_properties(devices/teleop_packet_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 acus_test(guidance_tests
   SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
