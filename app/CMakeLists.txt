@@ -48,8 +48,6 @@ target_link_libraries(acus_app_core
   PRIVATE acus::openigtlink tomlplusplus::tomlplusplus acus_imgui_gl3 PkgConfig::IMGUI glfw PkgConfig::OSMESA
           acus::opencv acus::plplot nlohmann_json::nlohmann_json)
 acus_precompile(acus_app_core library)
-# GCC 12's false -Warray-bounds on a moved std::string (tests/CMakeLists.txt) appears here with it
-set_source_files_properties(experiment.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # shipped assets (scenarios, meshes) are found in the source tree when not in the working dir
 target_compile_definitions(acus_app_core PRIVATE ACUS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

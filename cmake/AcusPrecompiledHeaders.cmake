@@ -1,19 +1,14 @@
-# Precompiled headers (README.md, Performance): about half of the CPU time of a typical
-# translation unit went into parsing the same system headers again (the standard library,
-# Eigen, GoogleTest, nlohmann/json). Each multi-file target compiles them once into a .gch.
-# Only Debian's system headers go in, never Acus's own: a change to an Acus header rebuilds
-# what it did before, and every source still includes what it uses (a build with
-# -DACUS_PCH=OFF checks that). GCC refuses an unusable .gch with a -Winvalid-pch warning.
-#
-# ccache does not cache a compile that uses a precompiled header unless told to
-# (CCACHE_SLOPPINESS=pch_defines,time_macros): with a ccache launcher the default is OFF.
-set(_acus_pch_default ON)
-if(CMAKE_CXX_COMPILER_LAUNCHER MATCHES "ccache")
-  set(_acus_pch_default OFF)
-endif()
-option(ACUS_PCH "Precompile the system headers (std, Eigen, GoogleTest, nlohmann/json) per target"
-       ${_acus_pch_default})
-message(STATUS "Acus: precompiled headers ${ACUS_PCH} (-DACUS_PCH=ON|OFF)")
+# Precompiled headers (README.md, Performance), off by default: -DACUS_PCH=ON. About half of
+# the CPU time of a typical translation unit goes into parsing the same system headers again
+# (the standard library, Eigen, GoogleTest, nlohmann/json); with the option each multi-file
+# target compiles them once into a .gch. Only Debian's system headers go in, never Acus's own, so
+# every source still includes what it uses and an Acus header change rebuilds what it did.
+# Why off: with it GCC 12 inlines std::string differently and gives its known false
+# -Warray-bounds (a moved string or operator+, __builtin_memcpy "forming offset [32, N]") in
+# app/experiment.cpp and 7 test sources (14 warnings in a clean clone in /tmp/bt-clone), and the
+# build must stay warning-free.
+# Under ccache it also needs CCACHE_SLOPPINESS=pch_defines,time_macros to be cached.
+option(ACUS_PCH "Precompile the system headers (std, Eigen, GoogleTest, nlohmann/json) per target" OFF)
 
 # <iostream> is left out: it puts a static initialiser into every file that includes it.
 set(ACUS_PCH_STD

@@ -31,11 +31,6 @@ acus_test(devices_tests
           devices/needle_force_source_test.cpp
           devices/raven_arm_test.cpp
   LIBS acus_devices ZLIB::ZLIB)
-# With a precompiled header GCC 12 inlines std::string's members differently and, in a few
-# files, gives its known false -Warray-bounds on a string moved or built with operator+ (here
-# `std::string(ACUS_SOURCE_DIR) + "..."`, seen with the source in /tmp/bt-clone): such files are
-# compiled without it (also app/experiment.cpp).
-set_source_files_properties(devices/teleop_packet_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 acus_test(guidance_tests
   SOURCES guidance/straight_line_test.cpp guidance/inverse_fe_tracking_test.cpp
           guidance/force_events_test.cpp guidance/dorileo_steering_test.cpp
