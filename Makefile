@@ -7,7 +7,7 @@ BUILD_TYPE ?= RelWithDebInfo
 JOBS ?= 2
 SCENARIO ?= assets/scenarios/default.toml
 
-.PHONY: all deps configure build run test bench clean format
+.PHONY: all deps configure build run test bench benchmarks clean format
 
 all: build
 
@@ -33,6 +33,10 @@ test: build
 
 bench: build
 	@./$(BUILD_DIR)/app/acus bench $(SCENARIO)
+
+# Google Benchmark binaries and profiling tools under tests/bench (not in the default build)
+benchmarks: configure
+	@cmake --build $(BUILD_DIR) -j$(JOBS) --target benchmarks
 
 format:
 	@find app render sim devices guidance tests -name '*.h' -o -name '*.cpp' | xargs clang-format -i
