@@ -740,8 +740,10 @@ constexpr double kRefreshFraction = 0.1;
 // nice value of the asynchronous factorisation worker (0 is the step's). Measured on
 // bench-needle (acus_needle_profile, 200 steps, two runs each): nice 0 11.8-11.9 ms per step
 // (the worker and the step's helper share the second core, so the helper's parts wait),
-// 10: 8.85-8.9 ms, 19: 8.4-8.8 ms (p99 11.9-12.3 ms)
-constexpr int kWorkerNice = 19;
+// 10: 8.85-8.9 ms, 19: 8.4-8.8 ms (p99 11.9-12.3 ms). 10, not 19: when other work fills both
+// cores (the GUI's rendering, a build), a worker at 19 gets ~1.5% of a core against a nice-0
+// thread and its factor grows old (6 PCG iterations per step seen under a build), at 10 ~10%.
+constexpr int kWorkerNice = 10;
 
 double since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
