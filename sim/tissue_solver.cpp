@@ -92,9 +92,8 @@ class SupernodalSolve {
     lx.resize(f->xsize);
     for (size_t i = 0; i < f->xsize; ++i) lx[i] = static_cast<T>(x[i]);
     y.resize(f->n);
-    int maxrows = 0;
+    maxrows = 0;
     for (int k = 0; k < nsuper; ++k) maxrows = std::max(maxrows, pi[k + 1] - pi[k]);
-    tmp.resize(maxrows);
     n = static_cast<int>(f->n);
     // the supernodal elimination tree (for the sparse forward solves of solve_columns): the
     // parent of supernode k is the supernode of its first row below its own columns; the
@@ -169,9 +168,8 @@ class SupernodalSolve {
   // Columns per panel of the supernodal solves below: a supernode's columns (each ld long, its
   // own rows first, then the rows below it) are taken kPanel at a time, so that one pass over
   // the rows below a panel applies all its columns and w is read and written once per panel
-  // rather than once per column (the solves run from cache at these sizes: the float factor of
-  // bench-tissue's 10k DOF fits in L2/L3, so the loads and stores of w, not the factor's
-  // memory traffic, bounded the column-by-column loop).
+  // rather than once per column (3 dense columns: 3.5-5.3 ms -> 3.5-3.9 ms in alternate runs
+  // of acus_bench's CompliancePointColumns under load; README "Performance", session 8).
   static constexpr int kPanel = 4;
 
   // Forward substitution L w = z over panel j0 of a supernode (lk its values, ld its rows,
@@ -229,7 +227,7 @@ class SupernodalSolve {
   // the rows of the top part go to `top` (n x nc) when it is given (the parallel forward
   // solve: each part keeps its own).
   void forward_supernode(int k, double* yy, int nc, double* w, double* top) const {
-    const size_t nn = static_cast<size_t>(n), mr = tmp.size();
+    const size_t nn = static_cast<size_t>(n), mr = static_cast<size_t>(maxrows);
     const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
     const T* lk = lx.data() + px[k];
     const int* srows = s.data() + psi;
@@ -259,7 +257,7 @@ class SupernodalSolve {
 
   // Backward substitution over supernode k (its ancestors done) for the nc columns of yy.
   void backward_supernode(int k, double* yy, int nc, double* w) const {
-    const size_t nn = static_cast<size_t>(n), mr = tmp.size();
+    const size_t nn = static_cast<size_t>(n), mr = static_cast<size_t>(maxrows);
     const int k1 = super[k], nscol = super[k + 1] - k1, psi = pi[k], ld = pi[k + 1] - psi;
     const T* lk = lx.data() + px[k];
     const int* srows = s.data() + psi;
@@ -276,7 +274,7 @@ class SupernodalSolve {
   }
 
   void ensure_scratch(int nc) {
-    const size_t need = tmp.size() * static_cast<size_t>(nc);
+    const size_t need = static_cast<size_t>(maxrows) * nc;
     for (auto& sc : scratch) {
       if (sc.w.size() < need) sc.w.resize(need);
       if (sc.top.size() < static_cast<size_t>(n) * nc) sc.top.assign(static_cast<size_t>(n) * nc, 0.0);
@@ -357,7 +355,6 @@ class SupernodalSolve {
     double total = 0.0;
     for (int r : roots) total += sub[r];
     std::vector<int> cand = roots, best_bin0, best_bin1;
-    std::vector<int> top, best_top;
     double top_work = 0.0, best = total;
     for (int step = 0; step < 256 && !cand.empty(); ++step) {
       // greedy packing, largest first
@@ -376,28 +373,24 @@ class SupernodalSolve {
       const double est = top_work + std::max(b0, b1);
       if (est < best && !bin0.empty() && !bin1.empty()) {
         best = est;
-        best_top = top;
         best_bin0 = bin0;
         best_bin1 = bin1;
       }
       // open the largest candidate
       const int k = cand.front();
       cand.erase(cand.begin());
-      top.push_back(k);
-      top_work += work[k];
+      top_work += work[k];  // k joins the top part
       if (top_work >= best) break;
       for (int c : kids[k]) cand.push_back(c);
     }
     if (best > 0.8 * total) return;  // no useful split: everything stays serial
     // label whole subtrees (children have smaller indices, so a descending pass reaches every
     // supernode after its parent)
+    // (a part's root keeps its label: its parent is in the top part)
     for (int r : best_bin0) part_of[r] = 0;
     for (int r : best_bin1) part_of[r] = 1;
-    std::vector<char> is_root(nsuper, 0);
-    for (int r : best_bin0) is_root[r] = 1;
-    for (int r : best_bin1) is_root[r] = 1;
     for (int k = nsuper - 1; k >= 0; --k) {
-      if (!is_root[k] && sparent[k] >= 0 && part_of[sparent[k]] != kTop) part_of[k] = part_of[sparent[k]];
+      if (sparent[k] >= 0 && part_of[sparent[k]] != kTop) part_of[k] = part_of[sparent[k]];
     }
     for (int k = 0; k < nsuper; ++k) {
       part_nodes[part_of[k]].push_back(k);
@@ -405,10 +398,6 @@ class SupernodalSolve {
         for (int j = super[k]; j < super[k + 1]; ++j) top_rows.push_back(j);
       }
     }
-    split_work[0] = split_work[1] = 0.0;
-    for (int r : best_bin0) split_work[0] += sub[r];
-    for (int r : best_bin1) split_work[1] += sub[r];
-    split_work[kTop] = total - split_work[0] - split_work[1];
   }
 
  private:
@@ -650,17 +639,17 @@ class SupernodalSolve {
   int n = 0, nsuper = 0;
   std::vector<int> super, pi, px, s, perm;
   std::vector<T> lx;
-  std::vector<double> y, tmp;
+  std::vector<double> y;
+  int maxrows = 0;  // rows of the tallest supernode (the scratch's length per column)
   // solve_columns: inverse permutation, supernode of each column, supernodal etree, scratch
   std::vector<int> iperm, col_super, sparent, mark, reach;
   int mark_stamp = 0;
-  std::vector<double> ycols, wcols;
+  std::vector<double> ycols;
   // the split for two cores (plan_parts): per supernode its part (0, 1 or kTop), each part's
-  // supernodes ascending, the rows (columns of L) of the top part, and each part's work
+  // supernodes ascending, the rows (columns of L) of the top part
   static constexpr int kTop = 2;
   std::vector<int> part_of, all, top_rows;
   std::array<std::vector<int>, 3> part_nodes, lists;
-  std::array<double, 3> split_work{};
   struct Scratch {
     std::vector<double> w, top;
   };

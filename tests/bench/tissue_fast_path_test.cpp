@@ -45,6 +45,26 @@ Model two_layer_block(IntegrationMode mode = IntegrationMode::Dynamic) {
   return std::move(*b.model);
 }
 
+// A one-layer block of 4 mm elements, fixed at the bottom, whose top is pushed by a square
+// indenter of half-width `half` [m] to `displacement` over `ramp` seconds
+ModelParams indented_block(const Eigen::Vector3d& size, double half,
+                           const Eigen::Vector3d& displacement, double ramp) {
+  ModelParams p;
+  p.phantom.size = size;
+  p.phantom.layer_thickness = {size.z()};
+  p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
+  p.phantom.refine_radius = 0.0;
+  p.layers[0].rayleigh_mass = 1.0;
+  p.layers[0].rayleigh_stiffness = 0.01;
+  PrescribedDisplacement indenter;
+  indenter.box = Eigen::AlignedBox3d(Eigen::Vector3d(-half, -half, -0.0001),
+                                     Eigen::Vector3d(half, half, 0.0001));
+  indenter.displacement = displacement;
+  indenter.ramp_time = ramp;
+  p.prescribed = {indenter};
+  return p;
+}
+
 // a large rotation, a translation and a smooth non-affine deformation
 Eigen::Matrix3Xd deformed(const Model& m, double amplitude) {
   const Eigen::Matrix3d r =
@@ -249,20 +269,9 @@ TEST(TissueSolverFastPath, AsyncPolicyAtRestNeitherIteratesNorFactorisesOnTheSte
 // while an indenter moves the tissue
 TEST(TissueSolverFastPath, AsyncFollowsTheDirectSolvesUnderAMovingIndenter) {
   auto run = [](RefactorPolicy pol, double tolerance, int* cg) {
-    ModelParams p;
+    ModelParams p = indented_block(Eigen::Vector3d(0.032, 0.032, 0.024), 0.0061,
+                                   Eigen::Vector3d(0.0, 0.0, -0.004), 1.0);
     p.solver.tissue.cg_tolerance = tolerance;
-    p.phantom.size = {0.032, 0.032, 0.024};
-    p.phantom.layer_thickness = {0.024};
-    p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
-    p.phantom.refine_radius = 0.0;
-    p.layers[0].rayleigh_mass = 1.0;
-    p.layers[0].rayleigh_stiffness = 0.01;
-    PrescribedDisplacement indenter;
-    indenter.box = Eigen::AlignedBox3d(Eigen::Vector3d(-0.0061, -0.0061, -0.0001),
-                                       Eigen::Vector3d(0.0061, 0.0061, 0.0001));
-    indenter.displacement = Eigen::Vector3d(0.0, 0.0, -0.004);
-    indenter.ramp_time = 1.0;
-    p.prescribed = {indenter};
     p.solver.tissue.refactor = pol;
     ModelBuild b = build_model(p);
     EXPECT_TRUE(b.model) << (b.errors.empty() ? "" : b.errors[0]);
@@ -385,19 +394,8 @@ TEST(TissueSolverFastPath, TheInversionCheckWithoutThePassFindsTheSameElement) {
 // end), and so the same steps to well within the PCG's tolerance.
 TEST(TissueSolverFastPath, TwoCoresGiveTheAnswersOfOne) {
   auto params = [](int threads) {
-    ModelParams p;
-    p.phantom.size = {0.044, 0.044, 0.032};
-    p.phantom.layer_thickness = {0.032};
-    p.phantom.element_size = p.phantom.refined_size = p.phantom.depth_size = 0.004;
-    p.phantom.refine_radius = 0.0;
-    p.layers[0].rayleigh_mass = 1.0;
-    p.layers[0].rayleigh_stiffness = 0.01;
-    PrescribedDisplacement indenter;
-    indenter.box = Eigen::AlignedBox3d(Eigen::Vector3d(-0.0081, -0.0081, -0.0001),
-                                       Eigen::Vector3d(0.0081, 0.0081, 0.0001));
-    indenter.displacement = Eigen::Vector3d(0.001, 0.0, -0.005);
-    indenter.ramp_time = 0.5;
-    p.prescribed = {indenter};
+    ModelParams p = indented_block(Eigen::Vector3d(0.044, 0.044, 0.032), 0.0081,
+                                   Eigen::Vector3d(0.001, 0.0, -0.005), 0.5);
     p.solver.tissue.refactor = RefactorPolicy::EveryN;  // no worker: the same factors in both
     p.solver.tissue.refactor_interval = 8;
     p.solver.tissue.threads = threads;
